@@ -1,0 +1,1 @@
+"""Design tools built on :mod:`swashlab.models`: metrics, controllers, optimisers, CLI."""

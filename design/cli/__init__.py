@@ -1,0 +1,52 @@
+"""The ``swashlab`` command line: ``swashlab model ...``, ``swashlab kinematics ...``.
+
+Every command prints a readable table, or JSON with ``--json``. Bad input (an unknown parameter,
+a non-positive mass, NaN) ends with one line on stderr naming what is wrong and exit code 2;
+nothing is printed on stdout then.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from . import kinematics, model
+
+__all__ = ["main"]
+
+EXIT_BAD_INPUT = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, no usage dump
+        raise UsageError(message)
+
+
+class UsageError(ValueError):
+    """Bad command-line input."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="swashlab", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    model.register(sub)
+    kinematics.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return int(args.run(args) or 0)
+    except (UsageError, ValueError) as exc:
+        print(f"swashlab: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("swashlab: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

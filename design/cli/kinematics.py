@@ -1,0 +1,86 @@
+"""``swashlab kinematics``: pilot inputs <-> FCA displacements <-> swashplate attitude."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from swashlab.models.kinematics import (
+    SwashplateGeometry,
+    fca_displacements_to_pilot,
+    pilot_to_fca_displacements,
+    swashplate_attitude,
+)
+
+from .output import print_json, table
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "kinematics",
+        help="FCA displacements and swashplate angles from pilot inputs, or angles from FCAs",
+        description="Pilot inputs are the 'd' of thesis table 1.3 in metres of FCA travel; "
+        "FCA displacements are forward, left, right in metres (+ extends).",
+    )
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--col", type=float, metavar="M", help="collective [m]")
+    source.add_argument(
+        "--fca",
+        type=float,
+        nargs=3,
+        metavar=("D1", "D2", "D3"),
+        help="forward, left, right FCA displacements [m]",
+    )
+    parser.add_argument("--lon", type=float, metavar="M", help="longitudinal cyclic [m]")
+    parser.add_argument("--lat", type=float, metavar="M", help="lateral cyclic [m]")
+    parser.add_argument("--side", type=float, default=0.6, help="swashplate side length [m]")
+    parser.add_argument("--json", action="store_true", help="machine-readable output")
+    parser.set_defaults(run=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    geometry = SwashplateGeometry(side_length=args.side)
+    if args.fca is not None:
+        if args.lon is not None or args.lat is not None:
+            raise ValueError("--lon/--lat: give either pilot inputs (--col --lon --lat) or --fca")
+        displacements = list(args.fca)
+        col, lon, lat = fca_displacements_to_pilot(displacements, geometry)
+    else:
+        col, lon, lat = args.col, args.lon or 0.0, args.lat or 0.0
+        displacements = [float(d) for d in pilot_to_fca_displacements(col, lon, lat, geometry)]
+    for name, value in (("col", col), ("lon", lon), ("lat", lat)):
+        if not math.isfinite(value):
+            raise ValueError(f"--{name}: must be finite, got {value}")
+    attitude = swashplate_attitude(displacements, geometry)
+    data = {
+        "pilot": {"col_m": float(col), "lon_m": float(lon), "lat_m": float(lat)},
+        "fca_displacements_m": {
+            "forward": displacements[0],
+            "left": displacements[1],
+            "right": displacements[2],
+        },
+        "pitch_alpha_deg": float(attitude.pitch_deg),
+        "roll_beta_deg": float(attitude.roll_deg),
+        "heave_lambda_m": float(attitude.heave_m),
+        "side_length_m": args.side,
+    }
+    if args.json:
+        print_json(data)
+        return 0
+    print(
+        table(
+            ["quantity", "value"],
+            [
+                ("collective [m]", data["pilot"]["col_m"]),
+                ("longitudinal cyclic [m]", data["pilot"]["lon_m"]),
+                ("lateral cyclic [m]", data["pilot"]["lat_m"]),
+                ("forward FCA D1 [m]", displacements[0]),
+                ("left FCA D2 [m]", displacements[1]),
+                ("right FCA D3 [m]", displacements[2]),
+                ("pitch alpha [deg]", data["pitch_alpha_deg"]),
+                ("roll beta [deg]", data["roll_beta_deg"]),
+                ("heave lambda [m]", data["heave_lambda_m"]),
+            ],
+        )
+    )
+    return 0
