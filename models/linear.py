@@ -8,6 +8,7 @@ functions such as x_p/x_i are dimensionless and independent of the state scaling
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -89,12 +90,23 @@ class LinearModel:
     inputs: tuple[Signal, ...]
     outputs: tuple[Signal, ...]
     abcd: ca.Function
+    parameter_names: tuple[str, ...] = PlantParameters.names()
 
-    def numeric(self, params: PlantParameters) -> StateSpaceData:
-        """The matrices at ``params`` as numpy arrays."""
-        a, b, c, d = (np.array(m, dtype=float) for m in self.abcd(params.vector()))
+    def parameter_vector(self, params: PlantParameters, *extra: Sequence[float]) -> np.ndarray:
+        """The numeric parameter vector: the plant's datasheet, then ``extra`` values in order."""
+        vector = np.concatenate([params.vector(), *[np.asarray(e, float) for e in extra]])
+        if vector.size != len(self.parameter_names):
+            raise ValueError(
+                f"{self.name}: {vector.size} parameter values for {len(self.parameter_names)}"
+            )
+        return vector
+
+    def numeric(self, params: PlantParameters, *extra: Sequence[float]) -> StateSpaceData:
+        """The matrices at ``params`` (and any controller values ``extra``) as numpy arrays."""
+        p = self.parameter_vector(params, *extra)
+        a, b, c, d = (np.array(m, dtype=float) for m in self.abcd(p))
         return StateSpaceData(a, b, c, d, self.states, self.inputs, self.outputs)
 
-    def to_control(self, params: PlantParameters):
+    def to_control(self, params: PlantParameters, *extra: Sequence[float]):
         """A :class:`control.StateSpace` at ``params`` (named signals)."""
-        return self.numeric(params).to_control()
+        return self.numeric(params, *extra).to_control()

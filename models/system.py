@@ -61,7 +61,8 @@ class SymbolicSystem:
     Attributes
     ----------
     x, u, p:
-        Symbolic state (scaled), input (SI) and parameter (SI) vectors.
+        Symbolic state (scaled), input (SI) and parameter (SI) vectors; ``p`` is laid out as
+        ``parameter_names`` (the plant's datasheet, then any controller parameters).
     rhs:
         Time derivative of the scaled state [1/s].
     y:
@@ -77,6 +78,7 @@ class SymbolicSystem:
     p: ca.SX | ca.MX
     rhs: ca.SX | ca.MX
     y: ca.SX | ca.MX
+    parameter_names: tuple[str, ...] = PlantParameters.names()
 
     def __post_init__(self) -> None:
         self.check()
@@ -93,8 +95,11 @@ class SymbolicSystem:
                 raise ValueError(
                     f"{self.name}: {label} has shape {vector.shape}, expected ({len(signals)}, 1)"
                 )
-        if self.p.shape != (len(PlantParameters.names()), 1):
-            raise ValueError(f"{self.name}: p has shape {self.p.shape}")
+        if self.p.shape != (len(self.parameter_names), 1):
+            raise ValueError(
+                f"{self.name}: p has shape {self.p.shape}, "
+                f"expected ({len(self.parameter_names)}, 1)"
+            )
         for group in (self.states, self.inputs, self.outputs):
             names = [s.name for s in group]
             duplicate = next((n for n in names if names.count(n) > 1), None)
@@ -161,4 +166,5 @@ class SymbolicSystem:
             inputs=self.inputs,
             outputs=self.outputs,
             abcd=function,
+            parameter_names=self.parameter_names,
         )
