@@ -5,8 +5,8 @@ Block diagram (every block optional except the lever; signal names as in the mod
     x_i ─► [prefilter] ─► x_i,f ──► lever (−b·x_i,f − a·x_fb)/(a+b) ──────────────┐
                             │                  ▲ x_fb = (x_p + f2/f1·x_fb,act)/(1 + f2/f1)
                             │                  └── feedback summer ◄── [feedback actuator] ◄── x_R
-                            └► r = −(b/a)·x_i,f ─(+)─ e ─► SCA law (P/PI/PID) ─(+)─► [servo] ─► x_SCA
-                                          x_p ─(−)┘      − K_vR·v_R − K_pL·HP(P_L) ┘      │
+                            └► r = −(b/a)·x_i,f ─(+)─ e ─► SCA law ─(+)─► [servo] ─► x_SCA
+                                          x_p ─(−)┘  − K_vR·v_R − K_pL·HP(P_L) ┘      │
     x_stab_cmd ─► [servo] ─► x_stab                                                        │
     x_v = K_ls·( lever + sca_linkage·x_SCA + stability_linkage·x_stab ) ◄──────────────────┘
           └─► plant (open loop: valve, cylinder, masses) ─► x_p, v_p, x_R, v_R, P_L, Q_L
@@ -76,7 +76,7 @@ def _rotor_names(kind: PlantKind) -> tuple[str | None, str | None]:
 @cache
 def controlled_system(
     kind: PlantKind,
-    structure: ControllerStructure = ControllerStructure(),
+    structure: ControllerStructure = MECHANICAL_ONLY,
     *,
     hydraulics: str = "linear",
     break_at_valve: bool = False,
@@ -202,7 +202,7 @@ def controlled_system(
 @cache
 def controlled_linear_model(
     kind: PlantKind,
-    structure: ControllerStructure = ControllerStructure(),
+    structure: ControllerStructure = MECHANICAL_ONLY,
     *,
     break_at_valve: bool = False,
 ):
