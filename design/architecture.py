@@ -33,7 +33,10 @@ from swashlab.models.plants import PlantKind
 
 from .controller import ControllerParameters, ControllerStructure
 
-__all__ = ["controlled_linear_model", "controlled_system"]
+__all__ = ["MECHANICAL_ONLY", "controlled_linear_model", "controlled_system"]
+
+MECHANICAL_ONLY = ControllerStructure()
+"""The original FCA: lever and layshaft, no electrical blocks."""
 
 POSITION_SCALE = 1e-2
 VELOCITY_SCALE = 1e-1
