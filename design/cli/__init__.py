@@ -11,7 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import kinematics, model
+from . import evaluate, kinematics, model, strategies
 
 __all__ = ["main"]
 
@@ -32,6 +32,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     model.register(sub)
     kinematics.register(sub)
+    evaluate.register(sub)
+    strategies.register(sub)
     return parser
 
 

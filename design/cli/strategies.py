@@ -1,0 +1,109 @@
+"""``swashlab strategies``: the thesis's table 4.1 on the physically derived model."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from swashlab.design.controller import ControllerParameters
+from swashlab.design.plots import bode_overlay
+from swashlab.design.strategies import evaluate_strategies, strategies
+from swashlab.models import thesis
+
+from .common import add_param_arguments, plant_overrides
+from .output import print_json, table
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("strategies", help="thesis table 4.1: f2/f1 strategies x P/PI SCA")
+    parser.add_argument("kind", nargs="?", choices=("2mass", "3mass"), default="3mass")
+    add_param_arguments(parser)
+    parser.add_argument(
+        "--servo-damping",
+        type=float,
+        default=7.0,
+        help="damping ratio of the eq. 4.3 servo (7 as printed, 0.7 intended)",
+    )
+    parser.add_argument("--feedback-actuator", choices=("servo", "ideal"), default="servo")
+    parser.add_argument("--plot", default=None, metavar="PNG", help="write a Bode overlay here")
+    parser.set_defaults(run=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    params = thesis(**plant_overrides(args))
+    controller = ControllerParameters.default(servo_damping_ratio=args.servo_damping)
+    items = strategies(args.kind, params, controller, feedback_actuator=args.feedback_actuator)
+    results = evaluate_strategies(items)
+    rows = []
+    records = []
+    for s, e in results:
+        record = {"strategy": s.name, "sca": s.sca, "f2_f1": s.f2_f1, **e.to_dict()}
+        records.append(record)
+        if not e.stable:
+            rows.append((s.name, s.sca, s.f2_f1, "UNSTABLE", "", "", "", "", "", "", "", ""))
+            continue
+        xp, xr = e.channels["x_p"], e.channels["x_R"]
+        usage = e.sine_usage
+        rows.append(
+            (
+                s.name,
+                s.sca,
+                s.f2_f1,
+                f"{xp.bandwidth_hz:.2f}/{xp.upper_bandwidth_hz:.2f}",
+                f"{xp.peak_db:+.1f}@{xp.peak_hz:.3g}",
+                f"{xr.bandwidth_hz:.2f}/{xr.upper_bandwidth_hz:.2f}",
+                f"{xr.peak_db:+.1f}@{xr.peak_hz:.3g}",
+                f"{e.margins.phase_margin_deg:.1f}",
+                f"{usage.peaks['x_v'] * 1e3:.3f}" if usage else "",
+                f"{usage.peak_flow_l_per_min:.1f}" if usage else "",
+                f"{usage.peaks['x_p'] * 1e3:.1f}" if usage else "",
+                f"{usage.peaks.get('x_fbact', math.nan) * 1e3:.1f}" if usage else "",
+            )
+        )
+    if args.plot:
+        curves = [
+            (f"{s.sca}, f2/f1={s.f2_f1:g}", s.design.state_space()) for s, e in results if e.stable
+        ]
+        bode_overlay(
+            curves,
+            ["x_p", "x_R"],
+            args.plot,
+            title=f"thesis strategies, {args.kind}, servo zeta = {args.servo_damping:g}",
+        )
+    if args.json:
+        print_json(
+            {
+                "model": args.kind,
+                "servo_damping_ratio": args.servo_damping,
+                "strategies": records,
+                "plot": args.plot,
+            }
+        )
+        return 0
+    print(
+        f"thesis table 4.1 on the {args.kind} model (servo zeta {args.servo_damping:g}, "
+        f"{args.feedback_actuator} feedback actuator); bandwidths first/last -3 dB [Hz], "
+        "peaks dB re DC @ Hz; usage for a 1 cm pilot sine at the x_R bandwidth"
+    )
+    print(
+        table(
+            [
+                "strategy",
+                "SCA",
+                "f2/f1",
+                "x_p bw",
+                "x_p peak",
+                "x_R bw",
+                "x_R peak",
+                "PM [deg]",
+                "spool [mm]",
+                "flow [L/min]",
+                "piston [mm]",
+                "fb act [mm]",
+            ],
+            rows,
+        )
+    )
+    if args.plot:
+        print(f"\nBode plot: {args.plot}")
+    return 0
