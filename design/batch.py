@@ -1,0 +1,259 @@
+"""Batched evaluation of many designs at once: arrays in, arrays out.
+
+The closed-loop matrices of N samples come from the *same* CasADi function the one-at-a-time
+path uses, evaluated with ``Function.map`` (no second, hand-copied model); the frequency metrics
+come from the batched modal algorithm of :mod:`.batch_metrics`; the phase margin and the usage
+amplitudes from batched complex solves. :func:`evaluate_batch` agrees with
+:func:`swashlab.design.evaluation.evaluate` to 1e-9 (tests).
+
+>>> import numpy as np
+>>> from swashlab.models import thesis
+>>> from swashlab.design.controller import ControllerParameters, ControllerStructure
+>>> batch = BatchEvaluator("2mass", ControllerStructure(sca="P"), thesis(),
+...                        ControllerParameters.default(), ("layshaft_ratio", "sca_kp"))
+>>> out = batch.evaluate(np.array([[0.147, 0.0], [0.147, 1.0]]))
+>>> [round(float(v), 2) for v in out["x_p.bandwidth_hz"]]
+[6.3, 18.46]
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from swashlab.models import PlantParameters
+from swashlab.models.plants import PlantKind
+
+from .architecture import controlled_linear_model
+from .batch_metrics import batch_frequency_metrics
+from .controller import ControllerParameters, ControllerStructure
+
+__all__ = ["BatchEvaluator"]
+
+L_PER_MIN = 6e4
+MARGIN_GRID_HZ = np.logspace(-2, 3.5, 90)
+USAGE = {
+    "x_v": "spool_opening_m",
+    "Q_L": "flow_l_per_min",
+    "x_p": "piston_travel_m",
+    "x_SCA": "sca_travel_m",
+    "x_fbact": "feedback_actuator_travel_m",
+}
+
+
+def _stack(matrix, n_samples: int) -> np.ndarray:
+    """casadi's map horzcats the N results: (r, N·c) -> (N, r, c)."""
+    array = np.array(matrix, dtype=float)
+    rows, cols = array.shape[0], array.shape[1] // n_samples
+    return array.reshape(rows, n_samples, cols).transpose(1, 0, 2)
+
+
+def _respond(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, w: np.ndarray):
+    """G(jw) per sample by direct solves: a (N,n,n), b (N,n), c (N,n), d (N,), w (N,) rad/s."""
+    n = a.shape[1]
+    m = 1j * w[:, None, None] * np.eye(n) - a
+    x = np.linalg.solve(m, b[:, :, None].astype(complex))[:, :, 0]
+    return np.einsum("ij,ij->i", c, x) + d
+
+
+MODAL_COND_MAX = 1e8
+
+
+class _Modal:
+    """Eigen-decomposition of a stack of A matrices, to evaluate G(jw) = d + Σ r/(jw − λ).
+
+    Samples whose eigenvector matrix is ill conditioned (near-defective A) are evaluated by
+    direct solves instead, so every value is accurate to ~1e-12 relative.
+    """
+
+    def __init__(self, a: np.ndarray) -> None:
+        self.a = a
+        self.lam, self.v = np.linalg.eig(a)
+        self.w = np.linalg.inv(self.v)
+        cond = np.linalg.norm(self.v, axis=(1, 2)) * np.linalg.norm(self.w, axis=(1, 2))
+        self.direct = ~(cond < MODAL_COND_MAX)
+
+    def residues(self, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+        return np.einsum("ij,ijk->ik", c, self.v) * np.einsum("ijk,ik->ij", self.w, b)
+
+    def response(self, b, c, d, w: np.ndarray, residues=None) -> np.ndarray:
+        """G(jw) for w of shape (N,) or (N, m), rad/s."""
+        r = self.residues(b, c) if residues is None else residues
+        w2 = w if w.ndim == 2 else w[:, None]
+        g = d[:, None] + np.sum(
+            r[:, None, :] / (1j * w2[:, :, None] - self.lam[:, None, :]), axis=2
+        )
+        if np.any(self.direct):
+            idx = np.flatnonzero(self.direct)
+            for j in range(w2.shape[1]):
+                g[idx, j] = _respond(self.a[idx], b[idx], c[idx], d[idx], w2[idx, j])
+        return g if w.ndim == 2 else g[:, 0]
+
+
+class BatchEvaluator:
+    """Evaluate designs that differ in ``variables`` (plant or controller parameter names).
+
+    Parameters
+    ----------
+    kind, structure, params, controller:
+        The design's fixed part; ``variables`` overwrite entries of the parameter vector.
+    """
+
+    def __init__(
+        self,
+        kind: PlantKind,
+        structure: ControllerStructure,
+        params: PlantParameters,
+        controller: ControllerParameters,
+        variables: Sequence[str],
+    ) -> None:
+        self.kind = kind
+        self.model = controlled_linear_model(kind, structure)
+        self.broken = controlled_linear_model(kind, structure, break_at_valve=True)
+        names = self.model.parameter_names
+        unknown = [v for v in variables if v not in names]
+        if unknown:
+            raise ValueError(f"design variable {unknown[0]}: not a parameter of the model")
+        self.variables = tuple(variables)
+        self.index = np.array([names.index(v) for v in variables], dtype=int)
+        self.base = self.model.parameter_vector(params, controller.vector())
+        self.outputs = ("x_p",) if kind == "1mass" else ("x_p", "x_R")
+        self.rotor_output = self.outputs[-1]
+        self._maps: dict[int, tuple] = {}
+
+    def parameter_matrix(self, values: np.ndarray) -> np.ndarray:
+        values = np.atleast_2d(np.asarray(values, dtype=float))
+        if values.shape[1] != len(self.variables):
+            raise ValueError(
+                f"values: expected {len(self.variables)} columns ({', '.join(self.variables)}),"
+                f" got {values.shape[1]}"
+            )
+        if not np.all(np.isfinite(values)):
+            raise ValueError("values: must be finite")
+        p = np.repeat(self.base[:, None], values.shape[0], axis=1)
+        p[self.index, :] = values.T
+        return p
+
+    def _matrices(self, model, p: np.ndarray):
+        n = p.shape[1]
+        key = (id(model), n)
+        if key not in self._maps:
+            self._maps[key] = model.abcd.map(n)
+        return [_stack(m, n) for m in self._maps[key](p)]
+
+    def evaluate(
+        self,
+        values: np.ndarray,
+        *,
+        margins: bool = True,
+        usage: bool = True,
+        usage_amplitude_m: float = 0.01,
+        phase_frequency_hz: float = 10.0,
+        chunk: int = 4096,
+    ) -> dict[str, np.ndarray]:
+        """Metrics of every row of ``values`` (N × len(variables)), as named arrays.
+
+        Keys: ``stable``, ``max_real_pole``, ``<output>.<metric>`` for the frequency metrics of
+        x_i -> x_p and x_R (``dc_gain``, ``bandwidth_hz``, ``upper_bandwidth_hz``, ``peak_db``,
+        ``peak_hz``, ``has_peak``, ``phase_deg``), ``phase_margin_deg``, and ``sine.<usage>``
+        (spool opening, flow in L/min, travels) for a pilot sine at the rotor bandwidth.
+        Unstable samples have nan metrics.
+        """
+        values = np.atleast_2d(np.asarray(values, dtype=float))
+        parts = [
+            self._evaluate_chunk(
+                values[i : i + chunk], margins, usage, usage_amplitude_m, phase_frequency_hz
+            )
+            for i in range(0, values.shape[0], chunk)
+        ]
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+    def _evaluate_chunk(self, values, margins, usage, amplitude, phase_hz):
+        p = self.parameter_matrix(values)
+        a, b, c, d = self._matrices(self.model, p)
+        out_names = [s.name for s in self.model.outputs]
+        i_x = [s.name for s in self.model.inputs].index("x_i")
+        result: dict[str, np.ndarray] = {}
+        stable = None
+        modal = _Modal(a)
+        for output in self.outputs:
+            o = out_names.index(output)
+            fm = batch_frequency_metrics(a, b[:, :, i_x], c[:, o, :], d[:, o, i_x])
+            stable = fm.stable if stable is None else stable
+            result["stable"] = fm.stable
+            result["max_real_pole"] = fm.max_real_pole
+            for key in (
+                "dc_gain",
+                "bandwidth_hz",
+                "upper_bandwidth_hz",
+                "peak_db",
+                "peak_hz",
+                "has_peak",
+            ):
+                result[f"{output}.{key}"] = np.asarray(getattr(fm, key))
+            phase = self._phase_from_dc(
+                modal, b[:, :, i_x], c[:, o, :], d[:, o, i_x], fm.dc_gain, phase_hz
+            )
+            result[f"{output}.phase_deg"] = np.where(stable, phase, np.nan)
+        if usage:
+            f_b = result[f"{self.rotor_output}.bandwidth_hz"]
+            ok = stable & np.isfinite(f_b)
+            w = 2 * np.pi * np.where(ok, f_b, 1.0)
+            for signal, key in USAGE.items():
+                if signal not in out_names:
+                    continue
+                o = out_names.index(signal)
+                g = np.abs(modal.response(b[:, :, i_x], c[:, o, :], d[:, o, i_x], w)) * amplitude
+                if signal == "Q_L":
+                    g = g * L_PER_MIN
+                result[f"sine.{key}"] = np.where(ok, g, np.nan)
+        if margins:
+            result["phase_margin_deg"] = np.where(stable, self._phase_margin(p), np.nan)
+        return result
+
+    @staticmethod
+    def _phase_from_dc(modal, b, c, d, dc, f_hz) -> np.ndarray:
+        """Phase at f_hz re the DC sign [deg], continuous from DC (unwrapped on a log grid)."""
+        n = b.shape[0]
+        grid = np.tile(2 * np.pi * np.logspace(-3, math.log10(f_hz), 80), (n, 1))
+        g = modal.response(b, c, d, grid) / np.sign(dc)[:, None]
+        return np.degrees(np.unwrap(np.angle(g), axis=1)[:, -1])
+
+    def _phase_margin(self, p: np.ndarray) -> np.ndarray:
+        """Smallest phase margin over the gain crossovers of L = −x_v_cmd/x_v_break [deg]."""
+        a, b, c, d = self._matrices(self.broken, p)
+        o = [s.name for s in self.broken.outputs].index("x_v_cmd")
+        i = [s.name for s in self.broken.inputs].index("x_v_break")
+        b, c, d = b[:, :, i], c[:, o, :], d[:, o, i]
+        modal = _Modal(a)
+        r = modal.residues(b, c)
+        n = a.shape[0]
+        grid = np.tile(2 * np.pi * MARGIN_GRID_HZ, (n, 1))
+        log_mag = np.log(np.abs(modal.response(b, c, d, grid, r)))
+        margins = np.full(n, np.inf)
+        above = log_mag >= 0
+        for k in np.flatnonzero(np.any(above[:, :-1] != above[:, 1:], axis=0)):
+            idx = np.flatnonzero(above[:, k] != above[:, k + 1])
+            lo, hi = grid[idx, k], grid[idx, k + 1]
+            sub = _Subset(modal, idx)
+            f_lo = log_mag[idx, k]
+            for _ in range(45):  # bisection in log w: 2^-45 of a grid step, ~1e-14 relative
+                mid = np.sqrt(lo * hi)
+                f_mid = np.log(np.abs(sub.response(b[idx], c[idx], d[idx], mid, r[idx])))
+                left = np.sign(f_mid) == np.sign(f_lo)
+                lo, f_lo = np.where(left, mid, lo), np.where(left, f_mid, f_lo)
+                hi = np.where(left, hi, mid)
+            loop = -sub.response(b[idx], c[idx], d[idx], np.sqrt(lo * hi), r[idx])
+            pm = np.mod(np.degrees(np.angle(loop)), 360.0) - 180.0
+            margins[idx] = np.where(np.abs(pm) < np.abs(margins[idx]), pm, margins[idx])
+        return margins
+
+
+class _Subset(_Modal):
+    """The rows ``idx`` of a :class:`_Modal` (no new decomposition)."""
+
+    def __init__(self, modal: _Modal, idx: np.ndarray) -> None:
+        self.a, self.lam, self.v, self.w = modal.a[idx], modal.lam[idx], modal.v[idx], modal.w[idx]
+        self.direct = modal.direct[idx]

@@ -1,0 +1,244 @@
+"""Gradient-based design with CasADi + IPOPT: maximise a −3 dB bandwidth under smooth constraints.
+
+The metrics are not smooth functions of the design when read off a grid, so the problem is
+posed with the crossing frequency itself as a decision variable (Boyd/Barratt-style loop
+shaping):
+
+- ``|G(jω_b)|²/|G(0)|² = 1/2``: ω_b is *a* −3 dB crossing of the objective output;
+- ``|G(j·s_k·ω_b)|²/|G(0)|² ≥ 1/2`` for s_k in (0, 1): no earlier crossing, so ω_b is the
+  bandwidth (the first one, MATLAB's definition);
+- resonant peak ≤ X dB: ``|G(jω_m)|²/|G(0)|² ≤ 10^(X/10)`` on a fixed log grid;
+- phase margin ≥ PM: the sufficient condition ``|1 + L(jω_m)| ≥ 2·sin(PM/2)`` on the grid (at a
+  gain crossover |1 + L| = 2·sin(PM/2) exactly; away from it the disk also keeps a gain margin
+  of at least 1/(1 − 2 sin(PM/2))), which also keeps the closed loop from losing stability as
+  IPOPT moves continuously from a stable start (a pole crossing the imaginary axis at ω needs
+  1 + L(jω) = 0);
+- physical usage for a pilot sine at the rotor bandwidth: spool opening, load flow and piston
+  travel amplitudes ``|G_signal(jω_b)|·A`` below the hardware limits.
+
+Every IPOPT result is re-evaluated with the exact metrics (:func:`evaluation.evaluate`) and
+reported with IPOPT's own status: a failed or infeasible start is a result with its reason.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from scipy.stats import qmc
+
+from swashlab.models import PlantParameters
+
+from .controller import ControllerParameters, ControllerStructure
+from .evaluation import Design, Evaluation, evaluate
+from .symbolic import SymbolicDesign
+
+__all__ = ["BandwidthProblem", "IpoptResult", "IpoptStart", "solve_bandwidth"]
+
+PASSBAND_FRACTIONS = np.linspace(0.02, 0.98, 25)
+F_REF_HZ = 5.0  # scale of the bandwidth decision variable
+
+
+@dataclass(frozen=True)
+class BandwidthProblem:
+    """Maximise the −3 dB bandwidth of ``output`` over ``variables`` within bounds."""
+
+    kind: str
+    structure: ControllerStructure
+    params: PlantParameters
+    controller: ControllerParameters
+    variables: tuple[str, ...]
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+    output: str = "x_R"
+    peak_max_db: dict[str, float] = field(default_factory=dict)
+    phase_margin_min_deg: float | None = None
+    usage_amplitude_m: float = 0.01
+    sine_spool_max_m: float | None = None
+    sine_flow_max_l_per_min: float | None = None
+    sine_travel_max_m: float | None = None
+    grid_hz: tuple[float, ...] = tuple(np.logspace(-1, 2, 300))
+
+    def design(self, z: Sequence[float], sym: SymbolicDesign) -> Design:
+        p, q = sym.values(z)
+        return Design(self.kind, p, self.structure, q)
+
+
+@dataclass(frozen=True)
+class IpoptStart:
+    """One IPOPT run: where it started, IPOPT's status, and the exact re-evaluation."""
+
+    start: tuple[float, ...]
+    design: tuple[float, ...]
+    status: str
+    success: bool
+    iterations: int
+    seconds: float
+    bandwidth_hz: float
+    evaluation: Evaluation | None
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class IpoptResult:
+    starts: tuple[IpoptStart, ...]
+    build_seconds: float
+
+    @property
+    def best(self) -> IpoptStart | None:
+        ok = [s for s in self.starts if s.success]
+        return max(ok, key=lambda s: s.bandwidth_hz) if ok else None
+
+
+class _Formulation:
+    def __init__(self, problem: BandwidthProblem) -> None:
+        started = time.perf_counter()
+        self.problem = problem
+        sym = SymbolicDesign(
+            problem.kind, problem.structure, problem.variables, problem.params, problem.controller
+        )
+        self.sym = sym
+        lo, hi = np.asarray(problem.low, float), np.asarray(problem.high, float)
+        self.lo, self.hi = lo, hi
+        u = ca.MX.sym("u", len(problem.variables))  # design scaled to [0, 1]
+        t = ca.MX.sym("t")  # bandwidth / F_REF_HZ
+        z = lo + u * (hi - lo)
+        w_b = 2 * np.pi * F_REF_HZ * t
+        out = problem.output
+
+        def level(output, w):
+            return sym.gain_sq(output, w) / sym.dc_gain(output) ** 2
+
+        g, lbg, ubg = [], [], []
+        g.append(level(out, w_b) - 0.5)
+        lbg.append(0.0)
+        ubg.append(0.0)
+        for s in PASSBAND_FRACTIONS:
+            g.append(level(out, s * w_b) - 0.5)
+            lbg.append(0.0)
+            ubg.append(math.inf)
+        grid = 2 * np.pi * np.asarray(problem.grid_hz)
+        for output, peak_db in problem.peak_max_db.items():
+            bound = 10 ** (peak_db / 10)
+            for w in grid:
+                g.append(level(output, w) - bound)
+                lbg.append(-math.inf)
+                ubg.append(0.0)
+        if problem.phase_margin_min_deg is not None:
+            radius = 2 * math.sin(math.radians(problem.phase_margin_min_deg) / 2)
+            for w in grid:
+                re, im = sym.loop(w)
+                g.append((1 + re) ** 2 + im**2 - radius**2)
+                lbg.append(0.0)
+                ubg.append(math.inf)
+        amp = problem.usage_amplitude_m
+        for signal, limit, scale in (
+            ("x_v", problem.sine_spool_max_m, 1.0),
+            ("Q_L", problem.sine_flow_max_l_per_min, 6e4),
+            ("x_p", problem.sine_travel_max_m, 1.0),
+        ):
+            if limit is not None:
+                g.append(sym.gain_sq(signal, w_b) * (amp * scale / limit) ** 2 - 1.0)
+                lbg.append(-math.inf)
+                ubg.append(0.0)
+        g_all = ca.vertcat(*g)
+        g_fun = ca.Function("g", [sym.z, t], [g_all])
+        x = ca.vertcat(u, t)
+        nlp = {"x": x, "f": -t, "g": g_fun(z, t)}
+        opts = {
+            "ipopt.print_level": 0,
+            "print_time": False,
+            "ipopt.sb": "yes",
+            "ipopt.tol": 1e-8,
+            "ipopt.acceptable_tol": 1e-6,
+            "ipopt.hessian_approximation": "limited-memory",
+            "ipopt.max_iter": 200,
+        }
+        self.solver = ca.nlpsol("bandwidth", "ipopt", nlp, opts)
+        self.lbg, self.ubg = np.array(lbg), np.array(ubg)
+        self.build_seconds = time.perf_counter() - started
+
+    def run(self, u0: np.ndarray, t0: float, max_iter: int) -> tuple[np.ndarray, float, dict]:
+        lbx = np.r_[np.zeros(len(u0)), 0.01]
+        ubx = np.r_[np.ones(len(u0)), 40.0]
+        sol = self.solver(x0=np.r_[u0, t0], lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        stats = self.solver.stats()
+        x = np.array(sol["x"]).ravel()
+        return x[:-1], float(x[-1]), stats
+
+
+def solve_bandwidth(
+    problem: BandwidthProblem,
+    *,
+    starts: Sequence[Sequence[float]] = (),
+    n_random: int = 4,
+    seed: int = 0,
+    max_iter: int = 200,
+) -> IpoptResult:
+    """Multi-start IPOPT: the given starts (design values) plus ``n_random`` Sobol points."""
+    form = _Formulation(problem)
+    lo, hi = form.lo, form.hi
+    points = [np.clip((np.asarray(s, float) - lo) / (hi - lo), 0, 1) for s in starts]
+    if n_random:
+        sobol = qmc.Sobol(len(lo), scramble=True, seed=seed)
+        points += list(sobol.random(n_random))
+    results = []
+    for u0 in points:
+        z0 = lo + u0 * (hi - lo)
+        design0 = problem.design(z0, form.sym)
+        exact0 = evaluate(design0)
+        if not exact0.stable or not math.isfinite(exact0.channels[problem.output].bandwidth_hz):
+            results.append(
+                IpoptStart(
+                    tuple(z0),
+                    tuple(z0),
+                    "unstable start",
+                    False,
+                    0,
+                    0.0,
+                    math.nan,
+                    None,
+                    "the start is unstable; skipped",
+                )
+            )
+            continue
+        t0 = exact0.channels[problem.output].bandwidth_hz / F_REF_HZ
+        started = time.perf_counter()
+        u, t, stats = form.run(np.asarray(u0), t0, max_iter)
+        seconds = time.perf_counter() - started
+        z = lo + np.clip(u, 0.0, 1.0) * (hi - lo)  # IPOPT relaxes bounds by ~1e-8
+        exact = evaluate(problem.design(z, form.sym))
+        status = str(stats.get("return_status", "unknown"))
+        solved = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        reason = ""
+        bw = math.nan
+        if not exact.stable:
+            reason = "the IPOPT point is unstable in the exact check"
+        else:
+            bw = exact.channels[problem.output].bandwidth_hz
+            if abs(bw - t * F_REF_HZ) > 1e-3 * bw:
+                reason = (
+                    f"exact bandwidth {bw:.4g} Hz differs from IPOPT's crossing "
+                    f"{t * F_REF_HZ:.4g} Hz (another crossing between grid points)"
+                )
+        success = solved and not reason
+        if not solved and not reason:
+            reason = f"IPOPT: {status}"
+        results.append(
+            IpoptStart(
+                tuple(z0),
+                tuple(z),
+                status,
+                success,
+                int(stats.get("iter_count", 0)),
+                seconds,
+                bw,
+                exact,
+                reason,
+            )
+        )
+    return IpoptResult(tuple(results), form.build_seconds)
