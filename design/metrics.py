@@ -1186,6 +1186,32 @@ _STEP_MIN_POINTS = 2_000
 _STEP_BLOCK = 256
 
 
+def _sampled_step(
+    mm: NDArray[np.float64], row: NDArray[np.float64], z0: NDArray[np.float64], h: float, npts: int
+) -> NDArray[np.float64]:
+    """``row @ e^{M k h} z0`` for k = 0..npts, exactly (up to rounding), in O(npts·n) flops.
+
+    Powers ``Φ^0..Φ^(B-1)`` of ``Φ = e^{Mh}`` by doubling give the outputs of a block of B samples
+    as one product with the block's initial state; the block initial states are propagated by
+    ``Φ^B`` (one small matrix-vector product per block).
+    """
+    m1 = mm.shape[0]
+    phi = sla.expm(mm * h)
+    pw = np.eye(m1)[None]
+    while pw.shape[0] < _STEP_BLOCK:
+        pw = np.concatenate([pw, pw @ (pw[-1] @ phi)])
+    pw = pw[:_STEP_BLOCK]
+    phi_b = pw[-1] @ phi
+    nb = npts // _STEP_BLOCK + 1
+    zs = np.empty((nb, m1))
+    z = z0.copy()
+    for j in range(nb):
+        zs[j] = z
+        z = phi_b @ z
+    rows = row @ pw  # (B, m1)
+    return (zs @ rows.T).ravel()[: npts + 1]
+
+
 def _nan_step(final: float) -> StepMetrics:
     nan = math.nan
     return StepMetrics(nan, nan, nan, nan, nan, nan, final)
@@ -1230,13 +1256,15 @@ def step_metrics(
     -----
     The response is exact: with ``M = [[A, B], [0, 0]]`` and ``z = [x; 1]``, ``z(t+h) = e^{Mh}
     z(t)`` is evaluated on a uniform grid (by blocks of matrix powers, one matrix product for all
-    samples), then every crossing (10 %, 90 %, the last exit from the band, the extremes) is
-    refined with ``brentq`` on ``y(t) = [C, D] e^{M τ} z_k`` (or on ``y'`` for the extremes).
+    samples; the first four steps again 32× finer), then every crossing (10 %, 90 %, the last exit
+    from the band, the extremes) is refined with ``brentq`` on the exact ``y(t) = [C, D] e^{Mt} z(0)``
+    (on ``y'`` for the extremes).
     The horizon makes ``Σ|ρ_i| e^{Re λ_i T} ≤ band·|y_f|/10`` for the modal amplitudes ``ρ_i``
     of ``y - y_f`` (rigorous for a diagonalisable A; defective A: doubled until the end of the
-    record is settled).  The step is 1/16 of the period of the fastest mode, the number of
-    samples clipped to [2e3, 2e5]; when clipped at 2e5 a transient shorter than the step could in
-    principle be missed.
+    record is settled); an overshoot peak later than that is below ``band/10`` and, like any
+    extreme after the horizon, not reported.  The step is ``1/(10 ω_max)`` (ω_max the fastest
+    mode present in the response), the number of samples clipped to [2e3, 2e5]; a feature
+    shorter than the step (possible only when clipped) could be missed.
     """
     band = float(settling_band)
     lo_lim, hi_lim = (float(v) for v in rise_limits)
@@ -1274,7 +1302,7 @@ def step_metrics(
         while env(t_end) > 0.0:
             t_end *= 2.0
         t_end = _root(env, 0.0, t_end) if env(0.0) > 0.0 else 1.0 / -sigma
-        relevant = rho > 1e-6 * max(float(rho.sum()), 1e-300)
+        relevant = rho > 1e-9 * max(float(rho.sum()), 1e-300)
         w_fast = float(np.max(np.abs(lam_v[relevant]), initial=0.0)) or sys.rho
         rigorous = True
     else:
@@ -1286,44 +1314,32 @@ def step_metrics(
     mm = np.zeros((n + 1, n + 1))
     mm[:n, :n] = a
     mm[:n, n] = b
+    z0 = np.zeros(n + 1)
+    z0[n] = 1.0
     ct = np.concatenate([c, [d]])
     cd = np.concatenate([c @ a, [c @ b]])  # y' = C (A x + B)
 
     for _ in range(5):
-        h = math.pi / (8.0 * w_fast) if w_fast > 0 else t_end / _STEP_MIN_POINTS
+        h = 1.0 / (10.0 * w_fast) if w_fast > 0 else t_end / _STEP_MIN_POINTS
         npts = int(min(max(math.ceil(t_end / h), _STEP_MIN_POINTS), _STEP_MAX_POINTS))
         h = t_end / npts
-        phi = sla.expm(mm * h)
-        # powers Φ^0..Φ^(B-1) by doubling
-        pw = np.eye(n + 1)[None]
-        while pw.shape[0] < _STEP_BLOCK:
-            pw = np.concatenate([pw, pw @ (pw[-1] @ phi)])
-        pw = pw[:_STEP_BLOCK]
-        phi_b = pw[-1] @ phi
-        nb = npts // _STEP_BLOCK + 1
-        zs = np.empty((nb, n + 1))
-        z = np.zeros(n + 1)
-        z[n] = 1.0
-        for j in range(nb):
-            zs[j] = z
-            z = phi_b @ z
-        rows = ct @ pw  # (B, n+1): y at offsets 0..B-1 of a block = rows @ z_block
-        y = (zs @ rows.T).ravel()[: npts + 1]
+        y = _sampled_step(mm, ct, z0, h, npts)
         u = sgn * y / ayf  # normalised: final value 1
         if rigorous or np.all(np.abs(u[int(0.8 * npts) :] - 1.0) <= band):
             break
         t_end *= 2.0
     t = h * np.arange(npts + 1)
+    # a 32× finer record of the first 4 steps: wrong-way starts of non-minimum-phase systems
+    # can be shorter than the step
+    nf = 4 * 32
+    yf_ = _sampled_step(mm, ct, z0, h / 32.0, nf)
+    t = np.concatenate([h / 32.0 * np.arange(nf), t[4:]])
+    y = np.concatenate([yf_[:nf], y[4:]])
+    u = sgn * y / ayf
+    npts = len(t) - 1
 
-    def state(k: int) -> NDArray[np.float64]:
-        return pw[k % _STEP_BLOCK] @ zs[k // _STEP_BLOCK]
-
-    def y_at(k: int, tau: float, row: NDArray[np.float64] = ct) -> float:
-        return float(row @ (sla.expm(mm * tau) @ state(k)))
-
-    def cross(k: int, g: Callable[[float], float]) -> float:
-        """Root of g(t) in [t_k, t_{k+1}]."""
-        return _root(g, float(t[k]), float(t[k + 1]))
+    def y_at(tt: float, row: NDArray[np.float64] = ct) -> float:
+        return float(row @ (sla.expm(mm * tt) @ z0))
 
     def first_reach(level: float) -> float:
         idx = np.nonzero(u >= level)[0]
@@ -1332,7 +1348,7 @@ def step_metrics(
         k = int(idx[0])
         if k == 0:
             return 0.0
-        return cross(k - 1, lambda s: sgn * y_at(k - 1, s - t[k - 1]) / ayf - level)
+        return _root(lambda s: sgn * y_at(s) / ayf - level, float(t[k - 1]), float(t[k]))
 
     t_lo, t_hi = first_reach(lo_lim), first_reach(hi_lim)
     rise = t_hi - t_lo
@@ -1344,25 +1360,27 @@ def step_metrics(
         settle = math.nan
     else:
         k = int(out[-1])
-        settle = cross(k, lambda s: (sgn * y_at(k, s - t[k]) / ayf - 1.0) ** 2 - band**2)
+        settle = _root(
+            lambda s: (sgn * y_at(s) / ayf - 1.0) ** 2 - band**2, float(t[k]), float(t[k + 1])
+        )
 
     def extreme(k: int, direction: float) -> tuple[float, float]:
-        """Refine the extreme of direction·u at grid index k via the root of y'."""
+        """Refine the extreme of direction·u at sample k via the root of y'."""
         if k == 0 or k >= npts:
             return float(t[k]), float(y[k])
 
         def dy(s: float) -> float:
-            j = k - 1
-            return direction * sgn * y_at(j, s - t[j], cd)
+            return direction * sgn * y_at(s, cd)
 
-        d_lo, d_mid, d_hi = dy(float(t[k - 1])), dy(float(t[k])), dy(float(t[k + 1]))
-        if d_lo > 0 >= d_mid:
-            tp = _root(dy, float(t[k - 1]), float(t[k]))
-        elif d_mid > 0 >= d_hi:
-            tp = _root(dy, float(t[k]), float(t[k + 1]))
+        t0, t1, t2 = float(t[k - 1]), float(t[k]), float(t[k + 1])
+        d0, d1, d2 = dy(t0), dy(t1), dy(t2)
+        if d0 > 0 >= d1:
+            tp = _root(dy, t0, t1)
+        elif d1 > 0 >= d2:
+            tp = _root(dy, t1, t2)
         else:
-            tp = float(t[k])
-        return tp, y_at(k - 1, tp - t[k - 1])
+            tp = t1
+        return tp, y_at(tp)
 
     kmax = int(np.argmax(u))
     if u[kmax] > 1.0:

@@ -641,10 +641,14 @@ def test_erratum_10_eq_4_3_servo_damping_ratio():
 
 
 def test_erratum_11_table_4_1_strategy_3_ratio_is_documented():
-    # Erratum 11: table 4.1 lists no ratio for "Strategy 3". Nothing in swashlab's code defines
-    # the strategies yet, so the errata document must name the assumed value f2/f1 = 3.
+    # Erratum 11: table 4.1 lists no ratio for "Strategy 3"; the doc and the shipped strategy
+    # table (swashlab.design.strategies) both use the assumed value f2/f1 = 3.
+    from swashlab.design.strategies import FEEDBACK_RATIOS
+
     text = ERRATA_DOC.read_text(encoding="utf-8")
     assert "Strategy 3: assumed f2/f1 = 3" in text
+    strategy_3 = [ratio for name, ratio in FEEDBACK_RATIOS.items() if name.startswith("strategy 3")]
+    assert strategy_3 == [3.0]
     # With f2/f1 = 3 the summer (eq. 4.19) weights the rotor 3:1, i.e. 75 % of the feedback.
     f1, f2 = 1.0, 3.0
     assert f2 / (f1 + f2) == 0.75
