@@ -72,8 +72,9 @@ def main() -> None:
         kwargs = {} if method == "LSODA" else {"jac": jacobian}
 
         def run(method=method, kwargs=kwargs):
-            return solve_ivp(rhs, (0.0, 30.0), x0, method=method, t_eval=grid,
-                             rtol=1e-6, atol=1e-8, **kwargs)
+            return solve_ivp(
+                rhs, (0.0, 30.0), x0, method=method, t_eval=grid, rtol=1e-6, atol=1e-8, **kwargs
+            )
 
         sol = run()
         baseline[method] = _best(run, max(1, args.repeat // 2))
@@ -84,8 +85,10 @@ def main() -> None:
         print(f"  casadi {method:7s} {seconds * 1e3:8.1f} ms")
     for method, seconds in baseline.items():
         ratio = seconds / results["cvodes"]
-        print(f"  scipy  {method:7s} {seconds * 1e3:8.1f} ms   {ratio:6.1f}x slower than cvodes"
-              f"   (max |x_p| difference {deviation[method]:.1e} m)")
+        print(
+            f"  scipy  {method:7s} {seconds * 1e3:8.1f} ms   {ratio:6.1f}x slower than cvodes"
+            f"   (max |x_p| difference {deviation[method]:.1e} m)"
+        )
 
 
 if __name__ == "__main__":

@@ -20,10 +20,22 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 __all__ = [
+    "DESIGN_ALIASES",
     "ControllerParameters",
     "ControllerStructure",
     "controller_parameter_info",
 ]
+
+DESIGN_ALIASES = {
+    "K_ls": "layshaft_ratio",
+    "K_P": "sca_kp",
+    "K_I": "sca_ki",
+    "K_D": "sca_kd",
+    "f2_f1": "f2_f1",
+    "K_vR": "rotor_velocity_gain",
+    "K_pL": "pressure_feedback_gain",
+}
+"""Short design-variable names (the thesis's symbols) -> parameter names."""
 
 ScaLaw = Literal["none", "P", "PI", "PID"]
 FeedbackActuator = Literal["none", "servo", "ideal"]

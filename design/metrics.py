@@ -88,6 +88,7 @@ _FEATURE_K = (-4.0, -2.0, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 2.0, 4.0)
 _FLAT_RTOL = 1e-10  # |G| variations below this are rounding noise, not extrema
 _PROMINENCE_RTOL = 1e-9  # a local maximum must exceed its neighbouring minima by this
 _ROOT_RTOL = 1e-14  # brentq relative tolerance (≥ 4 eps as scipy requires)
+_ON_LINE_RTOL = 1e-11  # |G|²/γ² - 1 (or Im L/|L|) this small is "on the line": no sign
 
 
 # --------------------------------------------------------------------------------------------
@@ -315,7 +316,7 @@ class _System:
                 self.res = (c @ v) * np.linalg.solve(v, b.astype(complex))
         self.rho = float(np.max(np.abs(self.lam))) if n else 0.0
         self._zeros: NDArray[np.complex128] | None = None
-        self._dc: float | None = None
+        self._origin: _Origin | None = None
 
     # -- properties ------------------------------------------------------------------------
     def stable(self, rtol: float = STABILITY_RTOL) -> bool:
@@ -325,9 +326,13 @@ class _System:
 
     @property
     def dc(self) -> float:
-        if self._dc is None:
-            self._dc = _dc_gain(self)
-        return self._dc
+        return self.origin.dc
+
+    @property
+    def origin(self) -> _Origin:
+        if self._origin is None:
+            self._origin = _origin_analysis(self)
+        return self._origin
 
     @property
     def zeros(self) -> NDArray[np.complex128]:
@@ -404,10 +409,12 @@ class _System:
         return self._features
 
     def _compute_features(self) -> NDArray[np.float64]:
-        roots = np.concatenate([self.lam, self.zeros])
+        # poles/zeros at the origin (integrators, computed as O(eps^(1/k))) are not features
+        org = self.origin
+        lam = self.lam[np.abs(self.lam) > org.pole_tol]
+        zer = self.zeros[np.abs(self.zeros) > org.zero_tol]
+        roots = np.concatenate([lam, zer])
         mags = np.abs(roots)
-        tiny = 1e-9 * max(self.rho, 1e-300)
-        roots, mags = roots[mags > tiny], mags[mags > tiny]
         if roots.size == 0:
             return np.zeros(0)
         a = np.abs(roots.real)
@@ -484,6 +491,11 @@ def _imag_axis(mu: NDArray[np.complex128], scale: float) -> NDArray[np.float64]:
     return np.unique(np.concatenate([w, w * (1 - 1e-6), w * (1 + 1e-6)]))
 
 
+def _nan_to_zero(v: float) -> float:
+    """A derivative that is nan sits on a pole of the imaginary axis: an (infinite) extremum."""
+    return 0.0 if math.isnan(v) else v
+
+
 def _root(f: Callable[[float], float], lo: float, hi: float) -> float:
     """Root of ``f`` in [lo, hi] by brentq to ≈1e-14 relative.
 
@@ -506,19 +518,69 @@ def _root(f: Callable[[float], float], lo: float, hi: float) -> float:
 # --------------------------------------------------------------------------------------------
 
 
-def _dc_gain(sys: _System) -> float:
+@dataclass(frozen=True)
+class _Origin:
+    """Behaviour of G at s → 0+: G(0) (extended), and G ≈ K s^order with sgn(K)."""
+
+    dc: float
+    order: int
+    sign: float
+    pole_tol: float  # eigenvalues with |λ| ≤ this are poles at the origin
+    zero_tol: float  # zeros with |z| ≤ this are zeros at the origin
+
+
+def _origin_analysis(sys: _System) -> _Origin:
     n, a, b, c, d = sys.n, sys.a, sys.b, sys.c, sys.d
     if n == 0:
-        return d
-    if np.linalg.cond(a) < 1e12:
-        return float(d - c @ np.linalg.solve(a, b))
-    # Singular A: split off the eigenvalues at the origin with an ordered Schur form and a
-    # Sylvester decoupling, then look at the Laurent coefficients c1 T11^j b1 of that part.
-    scale = max(sys.rho, sys.norm_a, 1e-300)
-    tol = 1e-6 * scale
-    t, z, k = sla.schur(a, output="real", sort=lambda re, im: math.hypot(re, im) <= tol)
+        return _Origin(d, 0, math.copysign(1.0, d), 0.0, 0.0)
+    # Work on the balanced realisation (D⁻¹AD, D⁻¹B, CD): its norm is the honest scale of A.
+    ab, tb = sla.matrix_balance(a, permute=False)
+    sc = np.diag(tb)
+    bb, cb = b / sc, c * sc
+    scale = float(np.linalg.norm(ab))
+    zero_tol = 1e-6 * scale
+    mags = np.abs(sys.lam)
+    for tier in (1e-8, 1e-6, 1e-4):  # Jordan chains at 0 are computed as ~eps^(1/k)·‖A‖
+        tol = tier * scale
+        if not np.any(mags <= tol):
+            continue
+        t, z, k = sla.schur(
+            ab, output="real", sort=lambda re, im, tol=tol: math.hypot(re, im) <= tol
+        )
+        t11 = t[:k, :k]
+        norm11 = float(np.linalg.norm(t11))
+        nil = float(np.linalg.norm(np.linalg.matrix_power(t11, k)))
+        if nil <= 1e-8 * scale * norm11 ** (k - 1):  # the cluster really sits at the origin
+            dc, order, sign = _dc_gain_singular(t, z, k, bb, cb, d, scale)
+            return _Origin(dc, order, sign, tol, zero_tol)
+    # nonsingular A: Taylor coefficients G(s) = t0 + Σ_j t_j s^j, t_j = -C A^{-(j+1)} B
+    lu = sla.lu_factor(a)
+    v = sla.lu_solve(lu, b)
+    t0 = float(d - c @ v)
+    ref0 = abs(d) + float(np.linalg.norm(c) * np.linalg.norm(v))
+    if abs(t0) > 1e-12 * ref0:
+        return _Origin(t0, 0, math.copysign(1.0, t0), 0.0, zero_tol)
+    for j in range(1, n + 1):  # zeros at the origin: G(0) = 0, find the first nonzero term
+        v = sla.lu_solve(lu, v)
+        tj = -float(c @ v)
+        if abs(tj) > 1e-8 * float(np.linalg.norm(c) * np.linalg.norm(v)):
+            return _Origin(0.0, j, math.copysign(1.0, tj), 0.0, zero_tol)
+    return _Origin(0.0, 0, 1.0, 0.0, zero_tol)  # G ≡ 0
+
+
+def _dc_gain_singular(
+    t: NDArray[np.float64],
+    z: NDArray[np.float64],
+    k: int,
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    d: float,
+    scale: float,
+) -> tuple[float, int, float]:
+    """(lim_{s→0+} G(s), order, sign) when the leading k×k block of ``t = zᵀAz`` is nilpotent."""
+    n = t.shape[0]
     bt, ct = z.T @ b, c @ z
-    if 0 < k < n:
+    if k < n:
         t11, t12, t22 = t[:k, :k], t[:k, k:], t[k:, k:]
         x = sla.solve_sylvester(t11, -t22, -t12)  # W = [[I, X], [0, I]] block-diagonalises T
         b1 = bt[:k] - x @ bt[k:]
@@ -526,20 +588,23 @@ def _dc_gain(sys: _System) -> float:
         c1 = ct[:k]
         c2 = ct[:k] @ x + ct[k:]
         g_rest = d - float(c2 @ np.linalg.solve(t22, b2))
-    else:  # k == n (all eigenvalues at 0); k == 0 cannot happen for a singular A
+    else:
         t11, b1, c1, g_rest = t, bt, ct, d
-    coef = []
+    # Laurent coefficients m_j = c1 T11^j b1 of the nilpotent part: G = g_rest + Σ m_j/s^(j+1)
+    ref = float(np.linalg.norm(b) * np.linalg.norm(c))
+    step = max(float(np.linalg.norm(t11)), 1e-4 * scale)
     v = b1.copy()
-    norm11 = max(float(np.linalg.norm(t11)), 1e-300)
-    ref = float(np.linalg.norm(c1) * np.linalg.norm(b1))
+    top, jtop = 0.0, -1
     for j in range(k):
-        coef.append((float(c1 @ v), ref * norm11**j))
+        mj = float(c1 @ v)
+        if abs(mj) > 1e-8 * ref * step**j:
+            top, jtop = mj, j
         v = t11 @ v
-    significant = [(m, s) for m, s in coef if abs(m) > 1e-8 * s]
-    if not significant or ref == 0.0:
-        return float(g_rest)  # the integrator(s) cancel: finite limit
-    # the highest-order significant Laurent term m/s^(j+1) dominates as s → 0+
-    return math.copysign(math.inf, significant[-1][0])
+    if jtop < 0:  # the poles at the origin are cancelled: finite limit
+        g0 = float(g_rest)
+        return g0, 0, math.copysign(1.0, g0)
+    # the highest-order significant term m_j/s^(j+1) dominates as s → 0+
+    return math.copysign(math.inf, top), -(jtop + 1), math.copysign(1.0, top)
 
 
 @_quiet
@@ -555,10 +620,19 @@ def dc_gain(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike) -> float:
     Returns
     -------
     float
-        ``G(0)``.  If ``A`` is singular (cond ≥ 1e12: integrators, possibly cancelled), the
+        ``G(0)``.  If ``A`` has eigenvalues at the origin (integrators, possibly cancelled) the
         exact limit ``lim_{s→0+} G(s)`` is returned: finite when the poles at the origin are
         uncontrollable/unobservable (cancelled), else ``±inf`` with the sign of ``G(s)`` for
         small real ``s > 0`` (``K/s`` gives ``+inf`` for ``K > 0``).  Never nan for valid input.
+
+    Notes
+    -----
+    On the balanced realisation (scale ``σ = ‖A_bal‖_F``), eigenvalues with ``|λ| ≤ τσ`` are
+    tried as poles at the origin for ``τ = 1e-8, 1e-6, 1e-4`` (a Jordan chain of length k at 0
+    is computed as ``~eps^(1/k)σ``); they are accepted if their ordered-Schur block ``T11`` is
+    numerically nilpotent (``‖T11^k‖ ≤ 1e-8 σ ‖T11‖^(k-1)``), which rejects genuine slow poles.
+    That block is decoupled by a Sylvester equation and the Laurent coefficients
+    ``C1 T11^j B1`` decide: all below 1e-8 relative → cancelled (finite limit), else ±inf.
 
     Raises
     ------
@@ -623,7 +697,12 @@ def _crossings(sys: _System, level: float) -> tuple[list[float], list[int]]:
     if math.isfinite(f0):
         w = np.concatenate([[0.0], w])
         vals = np.concatenate([[f0], vals])
-    above = vals >= 0.0
+    # points within rounding of the line (|f| ≤ 1e-11; evaluation error ≲ cond(V)·eps ≤ 2e-12)
+    # carry no sign: an all-pass |G| ≡ level, or the flat start of |G| ≈ |G(0)| = level, must
+    # not produce a crossing at every rounding flip
+    keep = np.abs(vals) > _ON_LINE_RTOL
+    w, vals = w[keep], vals[keep]
+    above = vals > 0.0
     idx = np.nonzero(above[:-1] != above[1:])[0]
     roots: list[float] = []
     dirs: list[int] = []
@@ -631,7 +710,7 @@ def _crossings(sys: _System, level: float) -> tuple[list[float], list[int]]:
         lo, hi = float(w[i]), float(w[i + 1])
         if np.isfinite(vals[i]) and np.isfinite(vals[i + 1]):
             roots.append(_root(f, lo, hi))
-        else:  # next to a pole on the axis: the crossing is at the pole's side, bisect in ω
+        else:  # next to a pole on the axis (|G| = inf): the crossing is near it, take the middle
             roots.append(0.5 * (lo + hi))
         dirs.append(-1 if above[i] else 1)
     return roots, dirs
@@ -795,7 +874,7 @@ def _stationary(sys: _System, w: NDArray[np.float64], kind: str) -> list[tuple[f
         if seg.max() - seg.min() <= _FLAT_RTOL * seg.max():
             continue
         lo, hi = float(w[i]), float(w[i + 1])
-        x = hi if der[i + 1] == 0.0 else _root(lambda x: sys.dphi1(x, off), lo, hi)
+        x = hi if der[i + 1] == 0.0 else _root(lambda x: _nan_to_zero(sys.dphi1(x, off)), lo, hi)
         out.append((x, abs(sys.g1(x) + off), typ))
     return out
 
@@ -906,7 +985,7 @@ def resonant_peak(
     if found is None:
         if not finite_dc:
             return Peak(math.nan, math.nan, False, math.nan)
-        if abs(sys.d) > dc:
+        if abs(sys.d) > dc * (1.0 + _PROMINENCE_RTOL):  # (an all-pass is flat: max at DC)
             return Peak(20.0 * math.log10(abs(sys.d) / dc), math.inf, False, abs(sys.d))
         return Peak(0.0, math.nan, False, dc)
     w, v = found
@@ -924,25 +1003,24 @@ def _phase_rad(sys: _System, w_targets: NDArray[np.float64]) -> NDArray[np.float
     feat = sys.features()
     pos = w_targets[w_targets > 0]
     ref = np.concatenate([feat, pos])
-    w0 = 1e-6 * float(ref.min()) if ref.size else 1e-6
-    # order k of G at the origin (G ≈ K s^k): finite nonzero DC gain ⇒ k = 0
-    dc = sys.dc
-    if math.isfinite(dc) and dc != 0.0:
-        k, sgn = 0, math.copysign(1.0, dc)
-    else:
-        g1, g2 = np.abs(sys.g(np.array([w0, 10.0 * w0])))
-        if g1 == 0.0 or g2 == 0.0:
-            k = 0
-        else:
-            k = round(math.log10(g2 / g1))
-        kk = sys.g1(w0) / (1j * w0) ** k
-        sgn = 1.0 if kk.real >= 0 else -1.0
+    org = sys.origin
+    k, sgn = org.order, org.sign  # G ≈ K s^k near the origin, sgn = sign(K)
+    g_min = float(ref.min()) if ref.size else 1.0
+    # start far below every feature but far above the rounding-level poles at the origin
+    delta = float(np.max(np.abs(sys.lam[np.abs(sys.lam) <= org.pole_tol]), initial=0.0))
+    w0 = 1e-6 * g_min if 1e-6 * g_min > 1e3 * delta else min(math.sqrt(delta * g_min), 1e-3 * g_min)
     phi0 = 0.5 * math.pi * k + float(np.angle(sys.g1(w0) / ((1j * w0) ** k * sgn)))
     if pos.size == 0:
         return np.full(w_targets.shape, 0.5 * math.pi * k)
     w = sys.grid(pos)
     w = np.unique(np.concatenate([[w0], w[(w > w0) & (w <= pos.max())], pos]))
     g = sys.g(w)
+    # a point exactly on a zero or pole of the imaginary axis has no phase: unwrap around it
+    good = np.isfinite(g) & (g != 0)
+    bad_targets = w[~good]
+    w, g = w[good], g[good]
+    if w.size == 0 or w[0] != w0:
+        return np.full(w_targets.shape, math.nan)
     # refine where the principal phase increment is large (> 60°)
     for _ in range(40):
         inc = np.angle(g[1:] / g[:-1])
@@ -950,13 +1028,24 @@ def _phase_rad(sys: _System, w_targets: NDArray[np.float64]) -> NDArray[np.float
         if bad.size == 0:
             break
         mid = np.sqrt(w[bad] * w[bad + 1])
-        w = np.concatenate([w, mid])
+        gm = sys.g(mid)
+        ok = np.isfinite(gm) & (gm != 0)
+        w = np.concatenate([w, mid[ok]])
         order = np.argsort(w, kind="stable")
         w = w[order]
-        g = np.concatenate([g, sys.g(mid)])[order]
+        g = np.concatenate([g, gm[ok]])[order]
     inc = np.angle(g[1:] / g[:-1])
+    # what is left are jumps over undamped poles/zeros on the axis: take them as the limit of
+    # a damped (left-half-plane) one, -180° over a pole and +180° over a zero
+    for i in np.nonzero(np.abs(inc) > math.pi / 3)[0]:
+        wm = 0.5 * (w[i] + w[i + 1])
+        dp = float(np.min(np.abs(sys.lam - 1j * wm), initial=math.inf))
+        dz = float(np.min(np.abs(sys.zeros - 1j * wm), initial=math.inf))
+        jump = -math.pi if dp <= dz else math.pi
+        inc[i] = jump + float(np.angle(-g[i + 1] / g[i]))  # the jump plus the smooth change
     phase = phi0 + np.concatenate([[0.0], np.cumsum(inc)])
     out = np.interp(w_targets, w, phase)  # targets are grid points: exact lookup
+    out[np.isin(w_targets, bad_targets)] = math.nan
     out[w_targets == 0] = 0.5 * math.pi * k
     return out
 
@@ -985,8 +1074,9 @@ def phase_deg(
     float or ndarray
         The phase in degrees (a float for a scalar frequency).  Stability is not required (the
         phase of the analytic ``G(jω)`` is returned).  Past an *undamped* pole or zero on the
-        imaginary axis the phase has a ±180° jump whose direction is undefined; the result is
-        the one of numpy's principal-increment unwrapping.
+        imaginary axis the phase jumps by 180°; it is taken as the limit of a damped one:
+        -180° over a pole, +180° over a zero.  Exactly at such a zero or pole, and for
+        ``G ≡ 0``, the phase is nan.
 
     Raises
     ------
@@ -1066,19 +1156,18 @@ def loop_margins(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike) -> Loop
         return float(sys.g1(x).imag)
 
     gw = sys.g(w)
-    okm = np.isfinite(gw)
-    w, gw = w[okm], gw[okm]
-    im = gw.imag
+    h = gw.imag / np.abs(gw)  # sin of the phase; nan at |L| = 0 or inf
+    keep = np.isfinite(h) & (np.abs(h) > _ON_LINE_RTOL)  # a flat phase of exactly -180° (1/s²)
+    w, h = w[keep], h[keep]  # or 0° (a pure gain) has no isolated crossing
     wpc: list[float] = []
     dc = sys.dc
     if math.isfinite(dc) and dc < 0.0:
         wpc.append(0.0)
-    for i in np.nonzero(np.sign(im[:-1]) * np.sign(im[1:]) <= 0)[0]:
-        if im[i] == 0.0 and i > 0:
-            continue  # counted as the right end of the previous bracket
-        lo, hi = float(w[i]), float(w[i + 1])
-        x = lo if im[i] == 0.0 else (hi if im[i + 1] == 0.0 else _root(im_l, lo, hi))
-        if sys.g1(x).real < 0.0:
+    for i in np.nonzero((h[:-1] > 0) != (h[1:] > 0))[0]:
+        x = _root(im_l, float(w[i]), float(w[i + 1]))
+        lx = sys.g1(x)
+        # a sign change through a pole on the axis (Im L = ±inf) is not a crossing
+        if abs(lx.imag) <= 1e-8 * abs(lx) and lx.real < 0.0:
             wpc.append(x)
     wpc = sorted(set(wpc))
     lpc = [abs(dc) if x == 0.0 else abs(sys.g1(x)) for x in wpc]
@@ -1256,9 +1345,9 @@ def step_metrics(
     -----
     The response is exact: with ``M = [[A, B], [0, 0]]`` and ``z = [x; 1]``, ``z(t+h) = e^{Mh}
     z(t)`` is evaluated on a uniform grid (by blocks of matrix powers, one matrix product for all
-    samples; the first four steps again 32× finer), then every crossing (10 %, 90 %, the last exit
-    from the band, the extremes) is refined with ``brentq`` on the exact ``y(t) = [C, D] e^{Mt} z(0)``
-    (on ``y'`` for the extremes).
+    samples; the first four steps again 32× finer), then every crossing (10 %, 90 %, the last
+    exit from the band, the extremes) is refined with ``brentq`` on the exact
+    ``y(t) = [C, D] e^{Mt} z(0)`` (on ``y'`` for the extremes).
     The horizon makes ``Σ|ρ_i| e^{Re λ_i T} ≤ band·|y_f|/10`` for the modal amplitudes ``ρ_i``
     of ``y - y_f`` (rigorous for a diagonalisable A; defective A: doubled until the end of the
     record is settled); an overshoot peak later than that is below ``band/10`` and, like any

@@ -7,7 +7,8 @@ shaping):
 - ``|G(jω_b)|²/|G(0)|² = 1/2``: ω_b is *a* −3 dB crossing of the objective output;
 - ``|G(j·s_k·ω_b)|²/|G(0)|² ≥ 1/2`` for s_k in (0, 1): no earlier crossing, so ω_b is the
   bandwidth (the first one, MATLAB's definition);
-- resonant peak ≤ X dB: ``|G(jω_m)|²/|G(0)|² ≤ 10^(X/10)`` on a fixed log grid;
+- resonant peak ≤ X dB: ``|G(jω_m)|²/|G(0)|² ≤ 10^((X − 0.05)/10)`` on a fixed log grid
+  (3.5 % apart; the 0.05 dB back-off covers what the grid can miss between its points);
 - phase margin ≥ PM: the sufficient condition ``|1 + L(jω_m)| ≥ 2·sin(PM/2)`` on the grid (at a
   gain crossover |1 + L| = 2·sin(PM/2) exactly; away from it the disk also keeps a gain margin
   of at least 1/(1 − 2 sin(PM/2))), which also keeps the closed loop from losing stability as
@@ -39,7 +40,10 @@ from .symbolic import SymbolicDesign
 
 __all__ = ["BandwidthProblem", "IpoptResult", "IpoptStart", "solve_bandwidth"]
 
-PASSBAND_FRACTIONS = np.linspace(0.02, 0.98, 25)
+PEAK_BACKOFF_DB = 0.05
+"""The grid can miss the true maximum between points by up to ~0.02 dB for the damping ratios
+seen here; IPOPT's peak bound is tightened by this so the exact check holds."""
+PASSBAND_FRACTIONS = np.geomspace(0.01, 0.985, 60)  # ~8 % apart: finer than a mode's dip
 F_REF_HZ = 5.0  # scale of the bandwidth decision variable
 
 
@@ -61,7 +65,10 @@ class BandwidthProblem:
     sine_spool_max_m: float | None = None
     sine_flow_max_l_per_min: float | None = None
     sine_travel_max_m: float | None = None
-    grid_hz: tuple[float, ...] = tuple(np.logspace(-1, 2, 300))
+    grid_hz: tuple[float, ...] = tuple(np.geomspace(0.2, 50.0, 160))
+    """Peak grid [Hz]: 3.5 % apart, a peak of damping ratio >= 0.02 is missed by < 0.1 dB."""
+    loop_grid_hz: tuple[float, ...] = tuple(np.geomspace(0.5, 500.0, 120))
+    """Grid [Hz] of the disk (phase-margin) condition on the loop broken at the valve."""
 
     def design(self, z: Sequence[float], sym: SymbolicDesign) -> Design:
         p, q = sym.values(z)
@@ -114,23 +121,24 @@ class _Formulation:
             return sym.gain_sq(output, w) / sym.dc_gain(output) ** 2
 
         g, lbg, ubg = [], [], []
-        g.append(level(out, w_b) - 0.5)
+        half = 10 ** (-3.0 / 10.0)  # −3 dB exactly (MATLAB bandwidth), not 1/2
+        g.append(level(out, w_b) - half)
         lbg.append(0.0)
         ubg.append(0.0)
         for s in PASSBAND_FRACTIONS:
-            g.append(level(out, s * w_b) - 0.5)
+            g.append(level(out, s * w_b) - half)
             lbg.append(0.0)
             ubg.append(math.inf)
         grid = 2 * np.pi * np.asarray(problem.grid_hz)
         for output, peak_db in problem.peak_max_db.items():
-            bound = 10 ** (peak_db / 10)
+            bound = 10 ** ((peak_db - PEAK_BACKOFF_DB) / 10)
             for w in grid:
                 g.append(level(output, w) - bound)
                 lbg.append(-math.inf)
                 ubg.append(0.0)
         if problem.phase_margin_min_deg is not None:
             radius = 2 * math.sin(math.radians(problem.phase_margin_min_deg) / 2)
-            for w in grid:
+            for w in 2 * np.pi * np.asarray(problem.loop_grid_hz):
                 re, im = sym.loop(w)
                 g.append((1 + re) ** 2 + im**2 - radius**2)
                 lbg.append(0.0)

@@ -502,7 +502,9 @@ def test_phase_relative_to_negative_dc_sign():
 
 def test_poles_natural_frequency_and_damping():
     wn, zeta = 2 * math.pi * 91, 0.2
-    A = np.block([[second_order(wn, zeta)[0], np.zeros((2, 1))], [np.zeros((1, 2)), np.zeros((1, 1))]])
+    A = np.block(
+        [[second_order(wn, zeta)[0], np.zeros((2, 1))], [np.zeros((1, 2)), np.zeros((1, 1))]]
+    )
     p = m.poles(A)
     assert p.values.shape == (3,)
     assert p.natural_frequency_hz[0] == 0.0 and math.isnan(p.damping_ratio[0])

@@ -11,7 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import evaluate, kinematics, model, strategies
+from . import evaluate, kinematics, model, strategies, study
 
 __all__ = ["main"]
 
@@ -34,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     kinematics.register(sub)
     evaluate.register(sub)
     strategies.register(sub)
+    study.register(sub)
     return parser
 
 

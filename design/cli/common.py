@@ -5,18 +5,8 @@ from __future__ import annotations
 import argparse
 import math
 
-from swashlab.design.controller import ControllerParameters, ControllerStructure
+from swashlab.design.controller import DESIGN_ALIASES, ControllerParameters, ControllerStructure
 from swashlab.models.parameters import PlantParameters, parse_assignments
-
-DESIGN_ALIASES = {
-    "K_ls": "layshaft_ratio",
-    "K_P": "sca_kp",
-    "K_I": "sca_ki",
-    "K_D": "sca_kd",
-    "f2_f1": "f2_f1",
-    "K_vR": "rotor_velocity_gain",
-    "K_pL": "pressure_feedback_gain",
-}
 
 
 def add_param_arguments(parser: argparse.ArgumentParser) -> None:

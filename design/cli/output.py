@@ -3,28 +3,10 @@
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
-
-def to_jsonable(value: Any) -> Any:
-    """numpy and non-finite floats to plain JSON (inf/nan as strings, as JSON has none)."""
-    if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [to_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return to_jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return to_jsonable(value.item())
-    if isinstance(value, complex):
-        return {"re": to_jsonable(value.real), "im": to_jsonable(value.imag)}
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    return value
+from swashlab.design.records import to_jsonable
 
 
 def print_json(data: Any) -> None:

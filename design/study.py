@@ -1,0 +1,803 @@
+"""Study files: one optimisation experiment written as a TOML plan, validated before it runs.
+
+A study names the plant model, the control structure, the design variables and their bounds,
+the objectives, the constraints and the optimiser (``docs/study-format.md`` is the reference).
+:func:`load_study` reads and checks a file completely, so a typo fails in milliseconds with one
+line ``<file>: <dotted.field>: <problem>`` (:class:`StudyError`) rather than hours into a run.
+
+>>> study = Study.from_dict({
+...     "study": {"name": "demo", "seed": 1},
+...     "model": {"kind": "2mass"},
+...     "variables": [{"name": "K_ls", "low": 0.05, "high": 0.6}],
+...     "objectives": [{"metric": "bandwidth_hz", "output": "x_R", "direction": "maximize"}],
+...     "optimizer": {"method": "ipopt"},
+... })
+>>> study.variable_names
+('layshaft_ratio',)
+>>> bad = {**study.to_dict(), "variables": [{"name": "K_ls", "low": 0.6, "high": 0.2}]}
+>>> try:
+...     Study.from_dict(bad)
+... except StudyError as exc:
+...     print(exc)
+<dict>: variables[0].low: must be below high (0.6 >= 0.2)
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import math
+import re
+import tomllib
+import typing
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Annotated, Any, Literal, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    FiniteFloat,
+    PlainValidator,
+    PrivateAttr,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from swashlab.design.controller import DESIGN_ALIASES, ControllerParameters, ControllerStructure
+from swashlab.models.parameters import PlantParameters, thesis
+
+__all__ = [
+    "HARDWARE_LIMITS",
+    "METHODS",
+    "METRICS",
+    "MULTI_OBJECTIVE_METHODS",
+    "Compare",
+    "Constraint",
+    "MetricInfo",
+    "Objective",
+    "Optimizer",
+    "PlantModel",
+    "Structure",
+    "Study",
+    "StudyError",
+    "StudyInfo",
+    "Variable",
+    "load_study",
+    "resolve_limit",
+]
+
+# --------------------------------------------------------------------------------------------
+# vocabulary
+# --------------------------------------------------------------------------------------------
+
+Method = Literal["none", "ipopt", "optuna-tpe", "optuna-nsga2", "optuna+ipopt"]
+METHODS: tuple[str, ...] = typing.get_args(Method)
+MULTI_OBJECTIVE_METHODS = ("optuna-tpe", "optuna-nsga2")
+Output = Literal["x_p", "x_R"]
+ObjectiveMetric = Literal[
+    "bandwidth_hz",
+    "upper_bandwidth_hz",
+    "peak_db",
+    "peak_hz",
+    "rise_time_s",
+    "settling_time_s",
+    "overshoot_pct",
+]
+ConstraintMetric = Literal[
+    "bandwidth_hz",
+    "upper_bandwidth_hz",
+    "peak_db",
+    "peak_hz",
+    "rise_time_s",
+    "settling_time_s",
+    "overshoot_pct",
+    "phase_deg_at_10hz",
+    "phase_margin_deg",
+    "gain_margin_db",
+    "stable",
+    "sine_spool_opening_m",
+    "sine_flow_l_per_min",
+    "sine_piston_travel_m",
+    "sine_sca_travel_m",
+    "step_spool_opening_m",
+    "step_flow_l_per_min",
+    "step_piston_travel_m",
+]
+
+
+class MetricInfo(NamedTuple):
+    """A metric's unit, scope (``channel`` needs an output; ``loop``/``usage`` do not), meaning."""
+
+    unit: str
+    scope: Literal["channel", "loop", "usage"]
+    meaning: str
+
+
+_SINE = "peak for a 1 cm pilot sine at the rotor output's bandwidth frequency"
+_STEP = "peak for a 1 cm pilot step"
+METRICS: dict[str, MetricInfo] = {
+    "bandwidth_hz": MetricInfo(
+        "Hz", "channel", "first frequency where |G| drops 3 dB below |G(0)| (MATLAB bandwidth)"
+    ),
+    "upper_bandwidth_hz": MetricInfo(
+        "Hz", "channel", "highest frequency above which |G| stays 3 dB below |G(0)|"
+    ),
+    "peak_db": MetricInfo("dB", "channel", "resonant peak of |G| relative to |G(0)|"),
+    "peak_hz": MetricInfo("Hz", "channel", "frequency of the resonant peak"),
+    "rise_time_s": MetricInfo("s", "channel", "10-90 % rise time of the step response"),
+    "settling_time_s": MetricInfo("s", "channel", "2 % settling time of the step response"),
+    "overshoot_pct": MetricInfo("%", "channel", "step overshoot over the final value"),
+    "phase_deg_at_10hz": MetricInfo(
+        "deg", "channel", "phase at 10 Hz relative to the DC sign (negative = lag)"
+    ),
+    "phase_margin_deg": MetricInfo("deg", "loop", "phase margin of the loop broken at the valve"),
+    "gain_margin_db": MetricInfo("dB", "loop", "gain margin of the loop broken at the valve"),
+    "stable": MetricInfo("-", "loop", "closed loop is stable (no bounds: 'must be stable')"),
+    "sine_spool_opening_m": MetricInfo("m", "usage", f"spool opening |x_v|, {_SINE}"),
+    "sine_flow_l_per_min": MetricInfo("L/min", "usage", f"load flow |Q_L|, {_SINE}"),
+    "sine_piston_travel_m": MetricInfo("m", "usage", f"piston travel |x_p|, {_SINE}"),
+    "sine_sca_travel_m": MetricInfo("m", "usage", f"SCA travel |x_SCA|, {_SINE}"),
+    "step_spool_opening_m": MetricInfo("m", "usage", f"spool opening |x_v|, {_STEP}"),
+    "step_flow_l_per_min": MetricInfo("L/min", "usage", f"load flow |Q_L|, {_STEP}"),
+    "step_piston_travel_m": MetricInfo("m", "usage", f"piston travel |x_p|, {_STEP}"),
+}
+assert set(METRICS) == set(typing.get_args(ConstraintMetric))
+
+HARDWARE_LIMITS: dict[str, tuple[str, Callable[[PlantParameters], float]]] = {
+    "valve_max_opening": ("m", lambda p: p.valve_max_opening),
+    "pump_share": ("L/min", lambda p: p.pump_flow / p.fca_count * 6e4),
+    "piston_half_stroke": ("m", lambda p: p.piston_half_stroke),
+}
+"""String upper limits of constraints: name -> (unit, value from the plant parameters)."""
+
+_NAME_RE = re.compile(r"[A-Za-z0-9_-]+")
+_URL_RE = re.compile(r"[A-Za-z][A-Za-z0-9+.-]*://.+")
+_PLANT_NAMES = PlantParameters.names()
+_CONTROLLER_NAMES = ControllerParameters.names()
+
+# Which structure block a controller value acts through: name -> (test, what to set).
+_SERVO = "a servo (structure.feedback_actuator = servo, stability_input, or an SCA)"
+_SCA = "an SCA (structure.sca, rotor_velocity_feedback or pressure_feedback)"
+_NEEDS: dict[str, tuple[Callable[[ControllerStructure], bool], str]] = {
+    "sca_kp": (lambda s: s.sca != "none", "structure.sca = P, PI or PID"),
+    "sca_ki": (lambda s: s.sca in ("PI", "PID"), "structure.sca = PI or PID"),
+    "sca_kd": (lambda s: s.sca == "PID", "structure.sca = PID"),
+    "derivative_filter_time": (lambda s: s.sca == "PID", "structure.sca = PID"),
+    "f2_f1": (
+        lambda s: s.feedback_actuator != "none",
+        "structure.feedback_actuator = servo or ideal",
+    ),
+    "rotor_velocity_gain": (
+        lambda s: s.rotor_velocity_feedback,
+        "structure.rotor_velocity_feedback = true",
+    ),
+    "pressure_feedback_gain": (lambda s: s.pressure_feedback, "structure.pressure_feedback = true"),
+    "pressure_filter_time": (lambda s: s.pressure_feedback, "structure.pressure_feedback = true"),
+    "prefilter_frequency_hz": (lambda s: s.prefilter, "structure.prefilter = true"),
+    "prefilter_damping": (lambda s: s.prefilter, "structure.prefilter = true"),
+    "sca_linkage_ratio": (lambda s: s.has_sca_actuator, _SCA),
+    "stability_linkage_ratio": (lambda s: s.stability_input, "structure.stability_input = true"),
+    "servo_natural_frequency": (
+        lambda s: s.feedback_actuator == "servo" or s.stability_input or s.has_sca_actuator,
+        _SERVO,
+    ),
+    "servo_damping_ratio": (
+        lambda s: s.feedback_actuator == "servo" or s.stability_input or s.has_sca_actuator,
+        _SERVO,
+    ),
+}
+
+
+def resolve_limit(value: float | str, params: PlantParameters) -> float:
+    """A constraint bound as a number: floats pass, hardware-limit names read ``params``."""
+    if isinstance(value, str):
+        if value not in HARDWARE_LIMITS:
+            raise ValueError(f"unknown hardware limit {value!r}")
+        return float(HARDWARE_LIMITS[value][1](params))
+    return float(value)
+
+
+# --------------------------------------------------------------------------------------------
+# errors
+# --------------------------------------------------------------------------------------------
+
+
+class StudyError(ValueError):
+    """A study file problem, one line: ``<file>: <dotted.field.path>: <problem>``."""
+
+    def __init__(self, file: str, field: str, problem: str) -> None:
+        self.file, self.field = file, field
+        self.problem = " ".join(problem.split())
+        where = f"{file}: {field}: " if field else f"{file}: "
+        super().__init__(where + self.problem)
+
+
+class _Issue(ValueError):
+    """Raised inside validators: ``loc`` is appended to where pydantic reports the error."""
+
+    def __init__(self, loc: tuple[str | int, ...], message: str) -> None:
+        super().__init__(message)
+        self.loc = loc
+
+
+def _unknown(value: Any, choices: tuple[str, ...] | list[str], what: str = "") -> str:
+    """``unknown 'X'``: the choices when they are few, else the closest one if any."""
+    text = f"unknown {what}{value!r}"
+    close = difflib.get_close_matches(str(value), choices, n=1) if isinstance(value, str) else []
+    if close and len(choices) > 8:
+        return f"{text}; did you mean {close[0]!r}?"
+    return f"{text}; expected one of {', '.join(choices)}"
+
+
+def _parameter_message(exc: ValueError) -> tuple[str, str]:
+    """Split ``parameter NAME: problem`` (models' ValueErrors) into (NAME, problem)."""
+    match = re.fullmatch(r"parameter (\S+): (.*)", str(exc), flags=re.S)
+    return (match[1], match[2]) if match else ("", str(exc))
+
+
+def _dotted(loc: tuple[str | int, ...]) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _model_at(loc: tuple[str | int, ...]) -> type[BaseModel] | None:
+    """The table model a loc points into (following field aliases), if any."""
+    cls: type[BaseModel] | None = Study
+    for part in loc:
+        if isinstance(part, int) or cls is None:
+            continue
+        fields = {(f.alias or n): f for n, f in cls.model_fields.items()}
+        if part not in fields:
+            return None
+        cls = _model_in(fields[part].annotation)
+    return cls
+
+
+def _model_in(annotation: Any) -> type[BaseModel] | None:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in typing.get_args(annotation):
+        found = _model_in(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def _keys(cls: type[BaseModel]) -> list[str]:
+    return [f.alias or n for n, f in cls.model_fields.items()]
+
+
+def _human(error: Mapping[str, Any]) -> tuple[tuple[str | int, ...], str]:
+    """(loc, short message) of one pydantic error."""
+    loc, kind, value = tuple(error["loc"]), error["type"], error.get("input")
+    ctx = error.get("ctx") or {}
+    if kind == "value_error":
+        exc = ctx.get("error")
+        return (loc + exc.loc if isinstance(exc, _Issue) else loc), str(exc)
+    if kind == "missing":
+        table = _model_at(loc)
+        if table is not None and len(loc) == 1:
+            return loc, f"missing (the [{loc[-1]}] table is required)"
+        return loc, "missing"
+    if kind == "extra_forbidden":
+        table = _model_at(loc[:-1])
+        keys = f"; expected one of {', '.join(_keys(table))}" if table else ""
+        return loc, f"unknown key{keys}"
+    if kind == "literal_error":
+        return loc, _unknown(value, re.findall(r"'([^']*)'", ctx.get("expected", "")))
+    simple = {
+        "int_type": "must be an integer",
+        "float_type": "must be a number",
+        "bool_type": "must be true or false",
+        "string_type": "must be a string",
+        "finite_number": "must be a finite number",
+        "model_type": "must be a table",
+        "dict_type": "must be a table",
+        "tuple_type": f"must be an array of tables ([[{loc[-1] if loc else ''}]])",
+        "list_type": "must be an array",
+    }
+    if kind in simple:
+        return loc, f"{simple[kind]}, got {_short(value)}"
+    if kind == "too_long":
+        return loc, f"at most {ctx['max_length']} entries, got {ctx['actual_length']}"
+    if kind in ("greater_than_equal", "greater_than"):
+        op, bound = (">=", ctx["ge"]) if kind == "greater_than_equal" else (">", ctx["gt"])
+        return loc, f"must be {op} {bound}, got {_short(value)}"
+    message = str(error["msg"])
+    return loc, message[:1].lower() + message[1:]
+
+
+# --------------------------------------------------------------------------------------------
+# tables
+# --------------------------------------------------------------------------------------------
+
+
+class _Table(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+
+def _limit(value: Any) -> float | str:
+    if isinstance(value, str):
+        if value not in HARDWARE_LIMITS:
+            raise ValueError(_unknown(value, list(HARDWARE_LIMITS), "hardware limit "))
+        return value
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        if not math.isfinite(value):
+            raise ValueError(f"must be a finite number, got {value!r}")
+        return float(value)
+    raise ValueError(f"must be a number or a hardware-limit name, got {_short(value)}")
+
+
+Limit = Annotated[float | str, PlainValidator(_limit)]
+PositiveInt = Annotated[int, Field(ge=1)]
+
+
+class StudyInfo(_Table):
+    """``[study]``: what the experiment is called, why, its seed, and where results go."""
+
+    name: str
+    description: str = ""
+    seed: Annotated[int, Field(ge=0)]
+    results: str | None = None
+    storage: str = ""
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, value: str) -> str:
+        if not _NAME_RE.fullmatch(value):
+            raise ValueError(
+                f"must be letters, digits, '_' or '-' only (it names the results folder), "
+                f"got {value!r}"
+            )
+        return value
+
+    @field_validator("results")
+    @classmethod
+    def _results(cls, value: str | None) -> str | None:
+        if value is not None and not value.strip():
+            raise ValueError("must be a folder path; leave it out for results/<name>")
+        return value
+
+    @field_validator("storage")
+    @classmethod
+    def _storage(cls, value: str) -> str:
+        if value and not _URL_RE.fullmatch(value):
+            raise ValueError(
+                f"must be '' (journal file in the results folder) or an SQLAlchemy URL "
+                f"such as sqlite:///study.db or postgresql://host/db, got {value!r}"
+            )
+        return value
+
+
+class PlantModel(_Table):
+    """``[model]``: the plant kind and parameter overrides of :func:`thesis`."""
+
+    kind: Literal["2mass", "3mass"]
+    parameters: dict[str, FiniteFloat] = Field(default_factory=dict)
+
+    @field_validator("parameters")
+    @classmethod
+    def _parameters(cls, value: dict[str, float]) -> dict[str, float]:
+        for name in value:
+            if name not in _PLANT_NAMES:
+                hint = DESIGN_ALIASES.get(name)
+                if hint in _PLANT_NAMES:
+                    raise _Issue((name,), f"{name} is an alias; write {hint} here")
+                raise _Issue((name,), _unknown(name, _PLANT_NAMES, "plant parameter "))
+        try:
+            thesis(**value)
+        except ValueError as exc:
+            name, problem = _parameter_message(exc)
+            raise _Issue((name,) if name in value else (), problem) from None
+        return value
+
+
+class Structure(_Table):
+    """``[structure]``: which control blocks exist (:class:`ControllerStructure` fields)."""
+
+    sca: Literal["none", "P", "PI", "PID"] = "none"
+    feedback_actuator: Literal["none", "servo", "ideal"] = "none"
+    stability_input: bool = False
+    rotor_velocity_feedback: bool = False
+    pressure_feedback: bool = False
+    prefilter: bool = False
+
+    def build(self) -> ControllerStructure:
+        return ControllerStructure(**self.model_dump())
+
+
+class Variable(_Table):
+    """``[[variables]]``: one design variable and its search interval."""
+
+    name: str
+    low: FiniteFloat
+    high: FiniteFloat
+    log: bool = False
+    start: FiniteFloat | None = None
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, value: str) -> str:
+        if DESIGN_ALIASES.get(value, value) not in (*_PLANT_NAMES, *_CONTROLLER_NAMES):
+            choices = (*DESIGN_ALIASES, *_PLANT_NAMES, *_CONTROLLER_NAMES)
+            close = difflib.get_close_matches(value, choices, n=1)
+            hint = (
+                f"; did you mean {close[0]!r}?"
+                if close
+                else (
+                    f"; expected an alias ({', '.join(DESIGN_ALIASES)}) "
+                    "or a plant/controller parameter name"
+                )
+            )
+            raise ValueError(f"unknown design variable {value!r}{hint}")
+        return value
+
+    @model_validator(mode="after")
+    def _interval(self) -> Variable:
+        if self.low >= self.high:
+            raise _Issue(("low",), f"must be below high ({self.low} >= {self.high})")
+        if self.log and self.low <= 0:
+            raise _Issue(("low",), f"must be > 0 when log = true, got {self.low}")
+        if self.start is not None and not self.low <= self.start <= self.high:
+            raise _Issue(
+                ("start",),
+                f"must lie within [low, high] = [{self.low}, {self.high}], got {self.start}",
+            )
+        return self
+
+    @property
+    def parameter(self) -> str:
+        """The canonical parameter name (aliases resolved)."""
+        return DESIGN_ALIASES.get(self.name, self.name)
+
+    @property
+    def target(self) -> Literal["plant", "controller"]:
+        return "plant" if self.parameter in _PLANT_NAMES else "controller"
+
+    @property
+    def label(self) -> str:
+        """The name as written, with the canonical name when it was an alias."""
+        return self.name if self.name == self.parameter else f"{self.name} ({self.parameter})"
+
+    @property
+    def initial(self) -> float:
+        """``start``, else the interval's middle (geometric for log variables)."""
+        if self.start is not None:
+            return self.start
+        return math.sqrt(self.low * self.high) if self.log else 0.5 * (self.low + self.high)
+
+
+class Objective(_Table):
+    """``[[objectives]]``: one channel metric to maximise or minimise."""
+
+    metric: ObjectiveMetric
+    output: Output
+    direction: Literal["maximize", "minimize"]
+
+    @property
+    def label(self) -> str:
+        return f"{self.metric}({self.output})"
+
+
+class Constraint(_Table):
+    """``[[constraints]]``: a bounded metric, or ``stable``."""
+
+    metric: ConstraintMetric
+    output: Output | None = None
+    min: FiniteFloat | None = None
+    max: Limit | None = None
+
+    @field_validator("min", mode="before")
+    @classmethod
+    def _min(cls, value: Any) -> Any:
+        if isinstance(value, str):
+            raise ValueError("must be a number (hardware limits are upper bounds: use max)")
+        return value
+
+    @model_validator(mode="after")
+    def _bounds(self) -> Constraint:
+        info = METRICS[self.metric]
+        if info.scope == "channel" and self.output is None:
+            raise _Issue(("output",), f"missing; {self.metric} needs x_p or x_R")
+        if info.scope != "channel" and self.output is not None:
+            raise _Issue(("output",), f"not used by {self.metric} (a {info.scope} metric)")
+        if self.metric == "stable":
+            if self.min is not None or self.max is not None:
+                key = "min" if self.min is not None else "max"
+                raise _Issue((key,), "stable takes no bounds (it means 'must be stable')")
+            return self
+        if self.min is None and self.max is None:
+            raise _Issue((), f"needs min and/or max to bound {self.metric}")
+        if isinstance(self.max, str):
+            unit = HARDWARE_LIMITS[self.max][0]
+            if unit != info.unit:
+                raise _Issue(
+                    ("max",), f"{self.max!r} is in {unit} but {self.metric} is in {info.unit}"
+                )
+        elif self.min is not None and self.max is not None and self.min >= self.max:
+            raise _Issue(("min",), f"must be below max ({self.min} >= {self.max})")
+        return self
+
+    @property
+    def label(self) -> str:
+        return f"{self.metric}({self.output})" if self.output else self.metric
+
+
+class Optimizer(_Table):
+    """``[optimizer]``: the method and its budgets."""
+
+    method: Method
+    trials: PositiveInt = 2000
+    batch_size: PositiveInt = 64
+    starts: PositiveInt = 8
+    max_iter: PositiveInt = 200
+    quick_trials: PositiveInt = 200
+    quick_starts: PositiveInt = 2
+
+    def trial_budget(self, quick: bool = False) -> int:
+        """Optuna trials; ``quick`` (``--quick``) never exceeds the full budget."""
+        return min(self.quick_trials, self.trials) if quick else self.trials
+
+    def start_budget(self, quick: bool = False) -> int:
+        """IPOPT starts; ``quick`` never exceeds the full count."""
+        return min(self.quick_starts, self.starts) if quick else self.starts
+
+
+class Compare(_Table):
+    """``[compare]``: what the report puts beside the optimum."""
+
+    thesis_strategies: bool = False
+
+
+# --------------------------------------------------------------------------------------------
+# the study
+# --------------------------------------------------------------------------------------------
+
+
+class Study(_Table):
+    """A validated study; build it with :func:`load_study` or :meth:`from_dict`.
+
+    Equality compares the plan (the tables), not where it was read from.
+    """
+
+    model_config = ConfigDict(protected_namespaces=())
+
+    study: StudyInfo
+    model: PlantModel
+    structure_table: Structure = Field(default_factory=Structure, alias="structure")
+    controller: dict[str, FiniteFloat] = Field(default_factory=dict)
+    variables: Annotated[tuple[Variable, ...], Field(strict=False)] = ()
+    objectives: Annotated[tuple[Objective, ...], Field(strict=False, max_length=3)] = ()
+    constraints: Annotated[tuple[Constraint, ...], Field(strict=False)] = ()
+    optimizer: Optimizer
+    compare: Compare = Field(default_factory=Compare)
+
+    _source: str = PrivateAttr(default="<dict>")
+    _file_hash: str | None = PrivateAttr(default=None)
+    _base_dir: Path | None = PrivateAttr(default=None)
+
+    # --- validation -------------------------------------------------------------------------
+    @field_validator("controller")
+    @classmethod
+    def _controller(cls, value: dict[str, float]) -> dict[str, float]:
+        for name in value:
+            if name not in _CONTROLLER_NAMES:
+                hint = DESIGN_ALIASES.get(name)
+                if hint in _CONTROLLER_NAMES:
+                    raise _Issue((name,), f"{name} is an alias; write {hint} here")
+                raise _Issue((name,), _unknown(name, _CONTROLLER_NAMES, "controller parameter "))
+        try:
+            ControllerParameters.default(**value)
+        except ValueError as exc:
+            name, problem = _parameter_message(exc)
+            raise _Issue((name,) if name in value else (), problem) from None
+        return value
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Study:
+        structure = self.structure()
+        method = self.optimizer.method
+        seen: dict[str, int] = {}
+        for i, var in enumerate(self.variables):
+            where = ("variables", i, "name")
+            if var.parameter in seen:
+                raise _Issue(where, f"{var.label} is already variables[{seen[var.parameter]}]")
+            seen[var.parameter] = i
+            fixed = "model.parameters" if var.target == "plant" else "controller"
+            if var.parameter in (
+                self.model.parameters if var.target == "plant" else self.controller
+            ):
+                raise _Issue(
+                    where, f"{var.label} is also set in [{fixed}]; fix it or vary it, not both"
+                )
+            need = _NEEDS.get(var.parameter)
+            if need is not None and not need[0](structure):
+                raise _Issue(where, f"{var.label} needs {need[1]} (missing in [structure])")
+            for bound in ("low", "high"):
+                self._check_value(var, getattr(var, bound), ("variables", i, bound))
+        if method != "none" and not self.variables:
+            raise _Issue(
+                ("variables",), f"missing; optimizer.method = {method!r} needs [[variables]]"
+            )
+        count = len(self.objectives)
+        if method != "none" and count == 0:
+            raise _Issue(("objectives",), f"missing; optimizer.method = {method!r} needs one")
+        if count > 1 and method not in MULTI_OBJECTIVE_METHODS:
+            raise _Issue(
+                ("objectives",),
+                f"{method} takes one objective, got {count} "
+                f"(multi-objective needs {' or '.join(MULTI_OBJECTIVE_METHODS)})",
+            )
+        labels = [o.label for o in self.objectives]
+        for i, label in enumerate(labels):
+            if label in labels[:i]:
+                raise _Issue(
+                    ("objectives", i), f"{label} is already objectives[{labels.index(label)}]"
+                )
+        params = self.plant_parameters()
+        for i, con in enumerate(self.constraints):
+            if con.metric == "sine_sca_travel_m" and not structure.has_sca_actuator:
+                raise _Issue(("constraints", i, "metric"), f"sine_sca_travel_m needs {_SCA}")
+            if isinstance(con.max, str) and con.min is not None:
+                limit = resolve_limit(con.max, params)
+                if con.min >= limit:
+                    raise _Issue(
+                        ("constraints", i, "min"),
+                        f"must be below max = {con.max} ({con.min} >= {limit:g})",
+                    )
+        return self
+
+    def _check_value(self, var: Variable, value: float, where: tuple[str | int, ...]) -> None:
+        """A variable's bound must be a valid parameter value (signs, supply > tank)."""
+        try:
+            if var.target == "plant":
+                thesis(**{**self.model.parameters, var.parameter: value})
+            else:
+                ControllerParameters.default(**{**self.controller, var.parameter: value})
+        except ValueError as exc:
+            name, problem = _parameter_message(exc)
+            text = f"{name} {problem}" if name else problem
+            raise _Issue(where, text) from None
+
+    # --- construction -----------------------------------------------------------------------
+    @classmethod
+    def from_dict(
+        cls, data: Mapping[str, Any], source: str = "<dict>", *, base_dir: Path | None = None
+    ) -> Study:
+        """Validate a parsed study; errors are :class:`StudyError` naming ``source``.
+
+        ``base_dir`` anchors a relative ``results`` path (default: the current directory).
+        """
+        if not isinstance(data, Mapping):
+            raise StudyError(source, "", f"a study must be a table, got {_short(data)}")
+        try:
+            study = cls.model_validate(dict(data))
+        except ValidationError as exc:
+            loc, message = _human(exc.errors()[0])
+            raise StudyError(source, _dotted(loc), message) from None
+        study._source = source
+        study._base_dir = base_dir
+        return study
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain TOML-shaped data; ``Study.from_dict(s.to_dict()) == s``."""
+        return self.model_dump(mode="json", by_alias=True, exclude_none=True)
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and self.__dict__ == other.__dict__
+
+    __hash__ = None  # type: ignore[assignment]
+
+    # --- provenance and places --------------------------------------------------------------
+    @property
+    def source(self) -> str:
+        """The file name as given to :func:`load_study`, or ``<dict>``."""
+        return self._source
+
+    @property
+    def file_hash(self) -> str | None:
+        """sha256 (hex) of the study file's bytes; None for a study built from a dict."""
+        return self._file_hash
+
+    @property
+    def results_dir(self) -> Path:
+        """Resolved results folder: ``results`` (default ``results/<name>``) from the file's
+        folder."""
+        base = self._base_dir if self._base_dir is not None else Path.cwd()
+        return (base / (self.study.results or f"results/{self.study.name}")).resolve()
+
+    @property
+    def storage_url(self) -> str | None:
+        """The SQLAlchemy URL, or None for the embedded journal file (:attr:`journal_path`)."""
+        return self.study.storage or None
+
+    @property
+    def journal_path(self) -> Path:
+        """The embedded Optuna journal file used when ``storage`` is empty."""
+        return self.results_dir / "optuna-journal.log"
+
+    # --- the design -------------------------------------------------------------------------
+    @property
+    def variable_names(self) -> tuple[str, ...]:
+        """Canonical parameter names of the design variables, in file order."""
+        return tuple(v.parameter for v in self.variables)
+
+    @property
+    def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(low, high) arrays in :attr:`variable_names` order."""
+        low = np.array([v.low for v in self.variables], dtype=float)
+        high = np.array([v.high for v in self.variables], dtype=float)
+        return low, high
+
+    @property
+    def initial(self) -> NDArray[np.float64]:
+        """Each variable's ``start`` (or interval middle): where ``method = "none"`` evaluates."""
+        return np.array([v.initial for v in self.variables], dtype=float)
+
+    def structure(self) -> ControllerStructure:
+        """The control structure of ``[structure]``."""
+        return self.structure_table.build()
+
+    def plant_parameters(self, values: Mapping[str, float] | None = None) -> PlantParameters:
+        """``thesis(**model.parameters)``, with the plant entries of ``values`` on top."""
+        return thesis(**self.model.parameters, **self._split(values, _PLANT_NAMES))
+
+    def controller_parameters(
+        self, values: Mapping[str, float] | None = None
+    ) -> ControllerParameters:
+        """``ControllerParameters.default(**controller)``, with ``values``' controller entries."""
+        return ControllerParameters.default(
+            **self.controller, **self._split(values, _CONTROLLER_NAMES)
+        )
+
+    @staticmethod
+    def _split(values: Mapping[str, float] | None, names: tuple[str, ...]) -> dict[str, float]:
+        out = {DESIGN_ALIASES.get(k, k): float(v) for k, v in (values or {}).items()}
+        return {k: v for k, v in out.items() if k in names}
+
+    resolve_limit = staticmethod(resolve_limit)
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file; every problem is one :class:`StudyError` line."""
+    label = str(path)
+    file = Path(path)
+    try:
+        raw = file.read_bytes()
+    except FileNotFoundError:
+        raise StudyError(label, "", "no such study file") from None
+    except IsADirectoryError:
+        raise StudyError(label, "", "is a directory, not a study file") from None
+    except OSError as exc:
+        raise StudyError(label, "", f"cannot read ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise StudyError(label, "", f"not UTF-8 text (byte {exc.start})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        message = str(exc)
+        match = re.search(r" \(at line (\d+), column (\d+)\)$", message)
+        if match:
+            line, detail = match[1], f"{message[: match.start()]}, column {match[2]}"
+        else:
+            line = str(max(1, text.count("\n") + (not text.endswith("\n"))))
+            detail = message.replace(" (at end of document)", " at end of file")
+        problem = f"invalid TOML ({detail[:1].lower()}{detail[1:]})"
+        raise StudyError(label, f"line {line}", problem) from None
+    study = Study.from_dict(data, source=label, base_dir=file.parent)
+    study._file_hash = hashlib.sha256(raw).hexdigest()
+    return study
