@@ -1075,8 +1075,8 @@ def phase_deg(
         The phase in degrees (a float for a scalar frequency).  Stability is not required (the
         phase of the analytic ``G(jω)`` is returned).  Past an *undamped* pole or zero on the
         imaginary axis the phase jumps by 180°; it is taken as the limit of a damped one:
-        -180° over a pole, +180° over a zero.  Exactly at such a zero or pole, and for
-        ``G ≡ 0``, the phase is nan.
+        -180° over a pole, +180° over a zero.  Where ``G(jω)`` evaluates to exactly 0 or
+        inf (on such a zero or pole), and for ``G ≡ 0``, the phase is nan.
 
     Raises
     ------

@@ -193,7 +193,7 @@ def solve_bandwidth(
     points = [np.clip((np.asarray(s, float) - lo) / (hi - lo), 0, 1) for s in starts]
     if n_random:
         sobol = qmc.Sobol(len(lo), scramble=True, seed=seed)
-        points += list(sobol.random(n_random))
+        points += list(sobol.random(2 ** math.ceil(math.log2(n_random)))[:n_random])
     results = []
     for u0 in points:
         z0 = lo + u0 * (hi - lo)

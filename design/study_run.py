@@ -26,6 +26,9 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from scipy.stats import qmc
+
 from swashlab.models import PlantParameters
 
 from .batch import BatchEvaluator
@@ -36,6 +39,7 @@ from .optimize_optuna import (
     ConstraintSpec,
     ObjectiveSpec,
     VariableSpec,
+    constraint_matrix,
     feasible_trials,
     open_storage,
     run_optuna,
@@ -336,14 +340,44 @@ def _run_optuna(ctx: _Context, quick: bool, progress) -> tuple[dict, list]:
     return status, candidates
 
 
+SCREEN_SAMPLES = 4096
+
+
+def _screened_starts(ctx: _Context, count: int) -> list:
+    """The best of a batched Sobol screen of the box: least violated, then best objective.
+
+    The feasible set can be a thin sliver of the box (the thesis's structure under a 1 dB rotor
+    peak), which neither a few random IPOPT starts nor a short Optuna run reliably hits; a
+    4096-point batched screen costs about a second.
+    """
+    if count <= 0:
+        return []
+    _, objectives, constraints = _optuna_specs(ctx)
+    evaluator = BatchEvaluator(ctx.kind, ctx.structure, ctx.params, ctx.controller, ctx.variables)
+    low, high = ctx.study.bounds
+    logs = np.array([v.log for v in ctx.study.variables])
+    u = qmc.Sobol(len(low), scramble=True, seed=ctx.study.study.seed).random(SCREEN_SAMPLES)
+    safe_low, safe_high = np.where(logs, low, 1.0), np.where(logs, high, 1.0)
+    log_values = np.exp(np.log(safe_low) + u * (np.log(safe_high) - np.log(safe_low)))
+    values = np.where(logs, log_values, low + u * (high - low))
+    out = evaluator.evaluate(values)
+    violation = np.clip(constraint_matrix(out, constraints), 0.0, None).sum(axis=1)
+    sign = 1.0 if objectives[0].direction == "maximize" else -1.0
+    objective = np.nan_to_num(sign * out[objectives[0].key], nan=-np.inf)
+    order = np.lexsort((-objective, violation))
+    return [list(values[i]) for i in order[:count]]
+
+
 def _run_ipopt(ctx: _Context, quick: bool, starts: list, progress) -> tuple[dict, list]:
+    """IPOPT from half the given starts (Optuna's best) and the best screened points."""
     problem = _ipopt_problem(ctx)
     n_starts = ctx.study.optimizer.start_budget(quick)
-    given = starts[:n_starts]
+    given = starts[: (n_starts + 1) // 2]
+    given += _screened_starts(ctx, n_starts - len(given))
     result = solve_bandwidth(
         problem,
         starts=given,
-        n_random=max(0, n_starts - len(given)),
+        n_random=0,
         seed=ctx.study.study.seed,
         max_iter=ctx.study.optimizer.max_iter,
     )
@@ -410,7 +444,7 @@ def _strategies_record(ctx: _Context, best: dict | None) -> list[dict]:
             "within_physical_limits": ev.stable and all(r["satisfied"] for r in physical),
             "meets_all_constraints": feasible,
         }
-        if best is not None and ev.stable:
+        if best is not None and best["feasible"] and ev.stable:
             b = best["evaluation"]["channels"][output]
             no_lower = b["bandwidth_hz"] >= row["bandwidth_hz"]
             no_higher = b["peak_db"] <= row["peak_db"]
@@ -440,7 +474,8 @@ def run_study(
         status["optuna"], candidates = _run_optuna(ctx, quick, progress)
         best = _pick_best(ctx, candidates, "optuna")
         if method == "optuna+ipopt":
-            status["ipopt"], polished = _run_ipopt(ctx, quick, candidates, None)
+            seeds = candidates if status["optuna"]["trials_feasible"] else []
+            status["ipopt"], polished = _run_ipopt(ctx, quick, seeds, None)
             polished_best = _pick_best(ctx, polished, "ipopt polish")
             status["optuna_best"] = best
             if polished_best is not None:
