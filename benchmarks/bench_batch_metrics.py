@@ -22,8 +22,11 @@ so its bandwidth is accurate; it compares against the *signed* DC gain (inf for 
 one), so the generated systems have DC gain +1. The 400-point grid of the baseline is coarse,
 so the peak it reads off the grid is only as good as the grid spacing.
 
-The plant is synthetic; it is meant to be replaced by the real CasADi 3-mass plant
-(:mod:`swashlab.models`) sampled over parameters.
+By default the systems are the real CasADi 3-mass closed loop (x_i -> x_R, the mechanical
+FCA), sampled over the layshaft ratio and the rotor's blade and swashplate parameters (±30 %),
+its matrices produced by ``Function.map`` of the model (the output is negated so python-control
+sees the positive DC gain its ``bandwidth`` needs). ``--synthetic`` uses the generated modal
+systems instead.
 """
 
 from __future__ import annotations
@@ -201,6 +204,39 @@ def _timed(func: Callable[[], T_], repeat: int = 1) -> tuple[T_, float, float]:
     return out, wall, cpu
 
 
+def plant_systems(
+    n_samples: int, seed: int = 0
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The CasADi 3-mass closed loop x_i -> -x_R at random parameters (DC gain +1.5)."""
+    from swashlab.models import linear_model, thesis
+    from swashlab.models.parameters import PlantParameters
+
+    model = linear_model("3mass")
+    base = thesis()
+    names = PlantParameters.names()
+    rng = np.random.default_rng(seed)
+    p = np.repeat(np.array(base.vector())[:, None], n_samples, axis=1)
+    p[names.index("layshaft_ratio")] = base.layshaft_ratio * rng.uniform(0.5, 2.0, n_samples)
+    for name in (
+        "blade_mass",
+        "blade_stiffness",
+        "blade_damping",
+        "swashplate_mass",
+        "swashplate_stiffness",
+        "swashplate_damping",
+    ):
+        p[names.index(name)] *= rng.uniform(0.7, 1.3, n_samples)
+    a, b, c, d = (np.array(m) for m in model.abcd.map(n_samples)(p))
+    n = len(model.states)
+    o = [s.name for s in model.outputs].index("x_R")
+    i = [s.name for s in model.inputs].index("x_i")
+    a = a.reshape(n, n_samples, n).transpose(1, 0, 2)
+    b = b.reshape(n, n_samples, -1).transpose(1, 0, 2)[:, :, i]
+    c = c.reshape(c.shape[0], n_samples, n).transpose(1, 0, 2)[:, o, :]
+    d = d.reshape(d.shape[0], n_samples, -1).transpose(1, 0, 2)[:, o, i]
+    return a, b, -c, -d
+
+
 def main(argv: list[str] | None = None) -> None:
     """Run the benchmark and print the figures."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -211,18 +247,25 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--naive-samples", type=int, default=20_000, help="naive grid subset")
     p.add_argument("--repeat", type=int, default=1, help="best of this many batched runs")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--synthetic", action="store_true", help="generated modal systems")
     args = p.parse_args(argv)
     N = args.samples
     M = min(args.baseline_samples, N)
     Nn = min(args.naive_samples, N)
 
-    A, B, C, D = servo_like_systems(N, args.seed)
+    if args.synthetic:
+        A, B, C, D = servo_like_systems(N, args.seed)
+        what = "random stable 7-state servo-like systems (DC gain +1)"
+    else:
+        started = time.perf_counter()
+        A, B, C, D = plant_systems(N, args.seed)
+        what = (
+            f"3-mass closed loops x_i -> -x_R at random parameters (matrices by "
+            f"Function.map in {time.perf_counter() - started:.2f} s)"
+        )
     omega = np.logspace(-1, 4, 400)  # rad/s, the baseline's 400-point grid
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(
-        f"{N} random stable 7-state servo-like systems (DC gain +1), seed {args.seed}; "
-        f"{os.cpu_count()} CPUs, load average {load:.2f}"
-    )
+    print(f"{N} {what}, seed {args.seed}; {os.cpu_count()} CPUs, load average {load:.2f}")
     print("                           wall µs/sample   CPU µs/sample")
 
     batch_frequency_metrics(A[:200], B[:200], C[:200], D[:200])  # warm-up

@@ -21,7 +21,6 @@ import numpy as np
 from scipy.optimize import minimize
 
 from swashlab.design.batch import BatchEvaluator
-from swashlab.design.evaluation import Design
 from swashlab.design.optimize_ipopt import solve_bandwidth
 from swashlab.design.optimize_optuna import (
     ConstraintSpec,
@@ -93,7 +92,7 @@ def baseline(study_file: Path, start: np.ndarray, target_hz: float) -> tuple[flo
         m = metrics(u)
         if m is None:
             return np.array([-1.0, -1.0, -1.0])
-        bw, peak, pm, flow = m
+        _, peak, pm, flow = m
         return np.array(
             [1.0 - peak, (pm - 45.0) / 45.0, (problem.sine_flow_max_l_per_min - flow) / 20.0]
         )
