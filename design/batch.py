@@ -245,7 +245,17 @@ class BatchEvaluator:
                 left = np.sign(f_mid) == np.sign(f_lo)
                 lo, f_lo = np.where(left, mid, lo), np.where(left, f_mid, f_lo)
                 hi = np.where(left, hi, mid)
-            loop = -sub.response(b[idx], c[idx], d[idx], np.sqrt(lo * hi), r[idx])
+            # The open loop integrates (cond(A) ~ 1e17): polish the crossing with secant steps
+            # on direct solves, so the margin does not inherit the modal form's ~1e-8 error.
+            x0, x1 = np.log(lo), np.log(hi)
+            f0 = np.log(np.abs(_respond(a[idx], b[idx], c[idx], d[idx], np.exp(x0))))
+            f1 = np.log(np.abs(_respond(a[idx], b[idx], c[idx], d[idx], np.exp(x1))))
+            for _ in range(4):
+                step = np.where(f1 != f0, f1 * (x1 - x0) / np.where(f1 != f0, f1 - f0, 1.0), 0.0)
+                x0, f0 = x1, f1
+                x1 = x1 - step
+                f1 = np.log(np.abs(_respond(a[idx], b[idx], c[idx], d[idx], np.exp(x1))))
+            loop = -_respond(a[idx], b[idx], c[idx], d[idx], np.exp(x1))
             pm = np.mod(np.degrees(np.angle(loop)), 360.0) - 180.0
             margins[idx] = np.where(np.abs(pm) < np.abs(margins[idx]), pm, margins[idx])
         return margins
