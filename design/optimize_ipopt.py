@@ -38,7 +38,14 @@ from .controller import ControllerParameters, ControllerStructure
 from .evaluation import Design, Evaluation, evaluate
 from .symbolic import SymbolicDesign
 
-__all__ = ["BandwidthProblem", "IpoptResult", "IpoptStart", "solve_bandwidth"]
+__all__ = [
+    "BandwidthProblem",
+    "IpoptResult",
+    "IpoptStart",
+    "MultiModelResult",
+    "solve_bandwidth",
+    "solve_multi_model",
+]
 
 PEAK_BACKOFF_DB = 0.05
 """The grid can miss the true maximum between points by up to ~0.02 dB for the damping ratios
@@ -101,62 +108,94 @@ class IpoptResult:
         return max(ok, key=lambda s: s.bandwidth_hz) if ok else None
 
 
-class _Formulation:
-    def __init__(self, problem: BandwidthProblem) -> None:
-        started = time.perf_counter()
-        self.problem = problem
-        sym = SymbolicDesign(
-            problem.kind, problem.structure, problem.variables, problem.params, problem.controller
-        )
-        self.sym = sym
-        lo, hi = np.asarray(problem.low, float), np.asarray(problem.high, float)
-        self.lo, self.hi = lo, hi
-        u = ca.MX.sym("u", len(problem.variables))  # design scaled to [0, 1]
-        t = ca.MX.sym("t")  # bandwidth / F_REF_HZ
-        z = lo + u * (hi - lo)
-        w_b = 2 * np.pi * F_REF_HZ * t
-        out = problem.output
+def _sample_constraints(sym: SymbolicDesign, problem: BandwidthProblem, w_b) -> tuple:
+    """The smooth constraints of one plant sample at its crossing frequency w_b [rad/s]."""
+    out = problem.output
 
-        def level(output, w):
-            return sym.gain_sq(output, w) / sym.dc_gain(output) ** 2
+    def level(output, w):
+        return sym.gain_sq(output, w) / sym.dc_gain(output) ** 2
 
-        g, lbg, ubg = [], [], []
-        half = 10 ** (-3.0 / 10.0)  # −3 dB exactly (MATLAB bandwidth), not 1/2
-        g.append(level(out, w_b) - half)
+    g, lbg, ubg = [], [], []
+    half = 10 ** (-3.0 / 10.0)  # −3 dB exactly (MATLAB bandwidth), not 1/2
+    g.append(level(out, w_b) - half)
+    lbg.append(0.0)
+    ubg.append(0.0)
+    for s in PASSBAND_FRACTIONS:
+        g.append(level(out, s * w_b) - half)
         lbg.append(0.0)
-        ubg.append(0.0)
-        for s in PASSBAND_FRACTIONS:
-            g.append(level(out, s * w_b) - half)
+        ubg.append(math.inf)
+    grid = 2 * np.pi * np.asarray(problem.grid_hz)
+    for output, peak_db in problem.peak_max_db.items():
+        bound = 10 ** ((peak_db - PEAK_BACKOFF_DB) / 10)
+        for w in grid:
+            g.append(level(output, w) - bound)
+            lbg.append(-math.inf)
+            ubg.append(0.0)
+    if problem.phase_margin_min_deg is not None:
+        radius = 2 * math.sin(math.radians(problem.phase_margin_min_deg) / 2)
+        for w in 2 * np.pi * np.asarray(problem.loop_grid_hz):
+            re, im = sym.loop(w)
+            g.append((1 + re) ** 2 + im**2 - radius**2)
             lbg.append(0.0)
             ubg.append(math.inf)
-        grid = 2 * np.pi * np.asarray(problem.grid_hz)
-        for output, peak_db in problem.peak_max_db.items():
-            bound = 10 ** ((peak_db - PEAK_BACKOFF_DB) / 10)
-            for w in grid:
-                g.append(level(output, w) - bound)
-                lbg.append(-math.inf)
-                ubg.append(0.0)
-        if problem.phase_margin_min_deg is not None:
-            radius = 2 * math.sin(math.radians(problem.phase_margin_min_deg) / 2)
-            for w in 2 * np.pi * np.asarray(problem.loop_grid_hz):
-                re, im = sym.loop(w)
-                g.append((1 + re) ** 2 + im**2 - radius**2)
+    amp = problem.usage_amplitude_m
+    for signal, limit, scale in (
+        ("x_v", problem.sine_spool_max_m, 1.0),
+        ("Q_L", problem.sine_flow_max_l_per_min, 6e4),
+        ("x_p", problem.sine_travel_max_m, 1.0),
+    ):
+        if limit is not None:
+            g.append(sym.gain_sq(signal, w_b) * (amp * scale / limit) ** 2 - 1.0)
+            lbg.append(-math.inf)
+            ubg.append(0.0)
+    return g, lbg, ubg
+
+
+class _Formulation:
+    """The NLP in x = [u (design in [0, 1]), t (worst bandwidth / F_REF), w_s per sample].
+
+    With one sample (the nominal plant) w_1 = t; with several (multi-model, epigraph form)
+    every sample has its own crossing w_s ≥ t and all constraints hold for every sample.
+    """
+
+    def __init__(
+        self,
+        problem: BandwidthProblem,
+        samples: Sequence[PlantParameters] | None = None,
+        max_iter: int = 200,
+    ) -> None:
+        started = time.perf_counter()
+        self.problem = problem
+        samples = list(samples) if samples else [problem.params]
+        self.syms = [
+            SymbolicDesign(
+                problem.kind, problem.structure, problem.variables, p, problem.controller
+            )
+            for p in samples
+        ]
+        self.sym = self.syms[0]
+        lo, hi = np.asarray(problem.low, float), np.asarray(problem.high, float)
+        self.lo, self.hi = lo, hi
+        u = ca.MX.sym("u", len(problem.variables))
+        t = ca.MX.sym("t")
+        n = len(self.syms)
+        w = ca.MX.sym("w", n) if n > 1 else None
+        z = lo + u * (hi - lo)
+        g, lbg, ubg = [], [], []
+        for i, sym in enumerate(self.syms):
+            crossing = t if w is None else w[i]
+            w_sym = ca.MX.sym("w_s")
+            gi, lo_i, hi_i = _sample_constraints(sym, problem, 2 * np.pi * F_REF_HZ * w_sym)
+            g_fun = ca.Function(f"g{i}", [sym.z, w_sym], [ca.vertcat(*gi)])
+            g.append(g_fun(z, crossing))
+            lbg += lo_i
+            ubg += hi_i
+            if w is not None:
+                g.append(w[i] - t)
                 lbg.append(0.0)
                 ubg.append(math.inf)
-        amp = problem.usage_amplitude_m
-        for signal, limit, scale in (
-            ("x_v", problem.sine_spool_max_m, 1.0),
-            ("Q_L", problem.sine_flow_max_l_per_min, 6e4),
-            ("x_p", problem.sine_travel_max_m, 1.0),
-        ):
-            if limit is not None:
-                g.append(sym.gain_sq(signal, w_b) * (amp * scale / limit) ** 2 - 1.0)
-                lbg.append(-math.inf)
-                ubg.append(0.0)
-        g_all = ca.vertcat(*g)
-        g_fun = ca.Function("g", [sym.z, t], [g_all])
-        x = ca.vertcat(u, t)
-        nlp = {"x": x, "f": -t, "g": g_fun(z, t)}
+        x = ca.vertcat(u, t) if w is None else ca.vertcat(u, t, w)
+        nlp = {"x": x, "f": -t, "g": ca.vertcat(*g)}
         opts = {
             "ipopt.print_level": 0,
             "print_time": False,
@@ -164,19 +203,25 @@ class _Formulation:
             "ipopt.tol": 1e-8,
             "ipopt.acceptable_tol": 1e-6,
             "ipopt.hessian_approximation": "limited-memory",
-            "ipopt.max_iter": 200,
+            "ipopt.max_iter": int(max_iter),
         }
+        self.n_samples = n
         self.solver = ca.nlpsol("bandwidth", "ipopt", nlp, opts)
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         self.build_seconds = time.perf_counter() - started
 
-    def run(self, u0: np.ndarray, t0: float, max_iter: int) -> tuple[np.ndarray, float, dict]:
-        lbx = np.r_[np.zeros(len(u0)), 0.01]
-        ubx = np.r_[np.ones(len(u0)), 40.0]
-        sol = self.solver(x0=np.r_[u0, t0], lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+    def run(self, u0: np.ndarray, w0: Sequence[float]) -> tuple[np.ndarray, float, dict]:
+        """Solve from design u0 and crossing guesses w0 (bandwidths / F_REF, one per sample)."""
+        w0 = np.asarray(w0, float)
+        extra = [] if self.n_samples == 1 else list(w0)
+        x0 = np.r_[u0, w0.min(), extra]
+        n_w = 1 + len(extra)
+        lbx = np.r_[np.zeros(len(u0)), np.full(n_w, 0.01)]
+        ubx = np.r_[np.ones(len(u0)), np.full(n_w, 40.0)]
+        sol = self.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
         stats = self.solver.stats()
         x = np.array(sol["x"]).ravel()
-        return x[:-1], float(x[-1]), stats
+        return x[: len(u0)], float(x[len(u0)]), stats
 
 
 def solve_bandwidth(
@@ -188,7 +233,7 @@ def solve_bandwidth(
     max_iter: int = 200,
 ) -> IpoptResult:
     """Multi-start IPOPT: the given starts (design values) plus ``n_random`` Sobol points."""
-    form = _Formulation(problem)
+    form = _Formulation(problem, max_iter=max_iter)
     lo, hi = form.lo, form.hi
     points = [np.clip((np.asarray(s, float) - lo) / (hi - lo), 0, 1) for s in starts]
     if n_random:
@@ -216,7 +261,7 @@ def solve_bandwidth(
             continue
         t0 = exact0.channels[problem.output].bandwidth_hz / F_REF_HZ
         started = time.perf_counter()
-        u, t, stats = form.run(np.asarray(u0), t0, max_iter)
+        u, t, stats = form.run(np.asarray(u0), [t0])
         seconds = time.perf_counter() - started
         z = lo + np.clip(u, 0.0, 1.0) * (hi - lo)  # IPOPT relaxes bounds by ~1e-8
         exact = evaluate(problem.design(z, form.sym))
@@ -250,3 +295,46 @@ def solve_bandwidth(
             )
         )
     return IpoptResult(tuple(results), form.build_seconds)
+
+
+@dataclass(frozen=True)
+class MultiModelResult:
+    """One multi-model IPOPT run: the design, IPOPT's status, its worst-case crossing."""
+
+    design: tuple[float, ...]
+    status: str
+    success: bool
+    iterations: int
+    seconds: float
+    worst_bandwidth_hz: float
+    build_seconds: float
+
+
+def solve_multi_model(
+    problem: BandwidthProblem,
+    samples: Sequence[PlantParameters],
+    start: Sequence[float],
+    start_bandwidths_hz: Sequence[float],
+    *,
+    max_iter: int = 200,
+) -> MultiModelResult:
+    """Maximise the worst-case bandwidth over ``samples`` (epigraph form), from ``start``.
+
+    Every constraint of ``problem`` holds for every sample; the caller re-checks the result on
+    the full sample set (the exchange loop of :mod:`swashlab.design.robust`).
+    """
+    form = _Formulation(problem, samples, max_iter=max_iter)
+    lo, hi = form.lo, form.hi
+    u0 = np.clip((np.asarray(start, float) - lo) / (hi - lo), 0.0, 1.0)
+    started = time.perf_counter()
+    u, t, stats = form.run(u0, np.asarray(start_bandwidths_hz) / F_REF_HZ)
+    status = str(stats.get("return_status", "unknown"))
+    return MultiModelResult(
+        design=tuple(lo + np.clip(u, 0.0, 1.0) * (hi - lo)),
+        status=status,
+        success=status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
+        iterations=int(stats.get("iter_count", 0)),
+        seconds=time.perf_counter() - started,
+        worst_bandwidth_hz=t * F_REF_HZ,
+        build_seconds=form.build_seconds,
+    )

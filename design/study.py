@@ -561,6 +561,52 @@ class Compare(_Table):
     thesis_strategies: bool = False
 
 
+class Robust(_Table):
+    """``[robust]``: optimise the worst case over a set of plant samples (multi-model design).
+
+    ``ranges`` maps plant parameters to ``[lo, hi]`` or to a percentage ``±p`` given as the
+    number ``p`` (e.g. ``blade_mass = 30.0`` is ±30 % of the study's value). The sample set is
+    the nominal plant, the box's vertices (when ``vertices``) and ``samples`` Sobol points.
+    """
+
+    ranges: dict[str, float | list[float]]
+    vertices: bool = True
+    samples: Annotated[int, Field(ge=0)] = 16
+
+    @field_validator("ranges")
+    @classmethod
+    def _ranges(cls, value: dict) -> dict:
+        if not value:
+            raise ValueError("needs at least one parameter range")
+        for name, spec in value.items():
+            if isinstance(spec, list):
+                if len(spec) != 2 or not all(isinstance(v, int | float) for v in spec):
+                    raise _Issue((name,), "a range is [lo, hi] or a ±percentage number")
+                spec = tuple(float(v) for v in spec)
+            if not all(math.isfinite(v) for v in (spec if isinstance(spec, tuple) else (spec,))):
+                raise _Issue((name,), f"must be finite, got {spec}")
+            if name not in _PLANT_NAMES:
+                close = difflib.get_close_matches(name, _PLANT_NAMES, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                raise _Issue((name,), f"unknown plant parameter {name!r}{hint}")
+            if isinstance(spec, tuple) and spec[0] >= spec[1]:
+                raise _Issue((name,), f"lo must be below hi ({spec[0]} >= {spec[1]})")
+            if not isinstance(spec, tuple) and not 0 < spec < 100:
+                raise _Issue((name,), f"a ±percentage must lie in (0, 100), got {spec}")
+        return value
+
+    def box(self, params: PlantParameters) -> dict[str, tuple[float, float]]:
+        """Each range as (lo, hi) in the parameter's unit, around ``params``."""
+        out = {}
+        for name, spec in self.ranges.items():
+            if isinstance(spec, list | tuple):
+                out[name] = (float(spec[0]), float(spec[1]))
+            else:
+                nominal = getattr(params, name)
+                out[name] = (nominal * (1 - spec / 100), nominal * (1 + spec / 100))
+        return out
+
+
 # --------------------------------------------------------------------------------------------
 # the study
 # --------------------------------------------------------------------------------------------
@@ -583,6 +629,7 @@ class Study(_Table):
     constraints: Annotated[tuple[Constraint, ...], Field(strict=False)] = ()
     optimizer: Optimizer
     compare: Compare = Field(default_factory=Compare)
+    robust: Robust | None = None
 
     _source: str = PrivateAttr(default="<dict>")
     _file_hash: str | None = PrivateAttr(default=None)
@@ -647,6 +694,19 @@ class Study(_Table):
                     ("objectives", i), f"{label} is already objectives[{labels.index(label)}]"
                 )
         params = self.plant_parameters()
+        if self.robust is not None:
+            if self.optimizer.method not in ("optuna-tpe", "optuna+ipopt"):
+                raise _Issue(("robust",), "needs optimizer.method optuna-tpe or optuna+ipopt")
+            for name, (lo, hi) in self.robust.box(params).items():
+                for end, value in (("lo", lo), ("hi", hi)):
+                    try:
+                        thesis(**{**self.model.parameters, name: value})
+                    except ValueError as exc:
+                        raise _Issue(
+                            ("robust", "ranges", name),
+                            f"{end} end {value:g} is not a valid value: "
+                            f"{_parameter_message(exc)[1]}",
+                        ) from None
         for i, con in enumerate(self.constraints):
             if con.metric == "sine_sca_travel_m" and not structure.has_sca_actuator:
                 raise _Issue(("constraints", i, "metric"), f"sine_sca_travel_m needs {_SCA}")

@@ -277,10 +277,13 @@ def _ipopt_problem(ctx: _Context) -> BandwidthProblem:
     )
 
 
-def _run_optuna(ctx: _Context, quick: bool, progress) -> tuple[dict, list]:
+def _run_optuna(ctx: _Context, quick: bool, progress, evaluator=None) -> tuple[dict, list]:
     study = ctx.study
     variables, objectives, constraints = _optuna_specs(ctx)
-    evaluator = BatchEvaluator(ctx.kind, ctx.structure, ctx.params, ctx.controller, ctx.variables)
+    if evaluator is None:
+        evaluator = BatchEvaluator(
+            ctx.kind, ctx.structure, ctx.params, ctx.controller, ctx.variables
+        )
     storage = open_storage(study.study.storage, study.results_dir)
     method = study.optimizer.method
     method = "optuna-tpe" if method == "optuna+ipopt" else method
@@ -454,6 +457,85 @@ def _strategies_record(ctx: _Context, best: dict | None) -> list[dict]:
     return rows
 
 
+def _run_robust(ctx: _Context, quick: bool, progress) -> tuple[dict, dict, dict]:
+    """Worst-case design over the [robust] sample set, and the nominal optimum beside it."""
+    from .robust import RobustEvaluator, exchange_ipopt, sample_set, worst_case
+
+    study = ctx.study
+    box = study.robust.box(ctx.params)
+    names, samples = sample_set(
+        ctx.params,
+        box,
+        vertices=study.robust.vertices,
+        samples=study.robust.samples,
+        seed=study.study.seed,
+    )
+    _, objectives, constraints = _optuna_specs(ctx)
+    evaluator = BatchEvaluator(
+        ctx.kind, ctx.structure, ctx.params, ctx.controller, (*ctx.variables, *names)
+    )
+    robust = RobustEvaluator(evaluator, len(ctx.variables), samples, objectives, constraints)
+    status: dict[str, Any] = {}
+    status["optuna"], candidates = _run_optuna(ctx, quick, progress, evaluator=robust)
+    key = objectives[0].key
+    robust_design = list(candidates[0])
+    if study.optimizer.method == "optuna+ipopt":
+        problem = _ipopt_problem(ctx)
+        exchange = exchange_ipopt(
+            problem,
+            robust,
+            names,
+            robust_design,
+            constraints,
+            key,
+            max_iter=study.optimizer.max_iter,
+        )
+        status["ipopt_exchange"] = exchange
+        polished = exchange["design"]
+        if (
+            worst_case(robust, polished, key)["value"]
+            > worst_case(robust, robust_design, key)["value"]
+        ):
+            robust_design = polished
+        nominal_status, nominal = _run_ipopt(ctx, quick, candidates, None)
+        status["ipopt_nominal"] = nominal_status
+    else:
+        nominal = []
+    nominal_best = _pick_best(ctx, nominal, "nominal optimum") if nominal else None
+    best = ctx.record_design(robust_design, "robust optimum")
+
+    def summary(design):
+        full = robust.per_sample(np.asarray(design, float)[None, :])
+        stable = full["stable"][0]
+        violation = np.where(stable, 0.0, 1e3)
+        for c in constraints:
+            violation = np.maximum(violation, np.where(stable, c.violation(full[c.key][0]), 1e3))
+        worst = worst_case(robust, design, key)
+        return {
+            "variables": dict(zip(ctx.variables, map(float, design), strict=True)),
+            "nominal_" + key: worst["nominal"],
+            "worst_" + key: worst["value"],
+            "worst_sample": dict(zip(names, map(float, samples[worst["sample"]]), strict=True)),
+            "all_samples_stable": worst["all_stable"],
+            "samples_violating_constraints": int((violation > CONSTRAINT_RTOL).sum()),
+        }
+
+    robust_record = {
+        "ranges": {n: list(v) for n, v in box.items()},
+        "samples": int(samples.shape[0]),
+        "vertices": study.robust.vertices,
+        "robust_design": summary(robust_design),
+        "nominal_optimum": summary(list(nominal_best["variables"].values()))
+        if nominal_best
+        else None,
+    }
+    if nominal_best:
+        r, n = robust_record["robust_design"], robust_record["nominal_optimum"]
+        robust_record["worst_case_gain"] = r["worst_" + key] - n["worst_" + key]
+        robust_record["cost_at_nominal"] = n["nominal_" + key] - r["nominal_" + key]
+    return status, best, robust_record
+
+
 def run_study(
     study: Study,
     *,
@@ -470,6 +552,8 @@ def run_study(
         best = ctx.record_design(study.initial, "start values") if ctx.variables else None
         if best is None:
             best = ctx.record_design([], "the study's fixed design")
+    elif study.robust is not None:
+        status, best, robust_record = _run_robust(ctx, quick, progress)
     elif method in ("optuna-tpe", "optuna-nsga2", "optuna+ipopt"):
         status["optuna"], candidates = _run_optuna(ctx, quick, progress)
         best = _pick_best(ctx, candidates, "optuna")
@@ -493,6 +577,8 @@ def run_study(
         "optimizer_status": status,
         "best": best,
     }
+    if study.robust is not None:
+        record["robust"] = robust_record
     if study.compare.thesis_strategies:
         optimised = best if method != "none" else None
         record["thesis_strategies"] = _strategies_record(ctx, optimised)
