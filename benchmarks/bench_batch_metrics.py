@@ -226,15 +226,15 @@ def plant_systems(
         "swashplate_damping",
     ):
         p[names.index(name)] *= rng.uniform(0.7, 1.3, n_samples)
-    a, b, c, d = (np.array(m) for m in model.abcd.map(n_samples)(p))
-    n = len(model.states)
+    from swashlab.design.batch import _patterns, _stack
+
+    mapped = model.abcd.map(n_samples)(p)
+    a, b, c, d = (
+        _stack(m, n_samples, pat) for m, pat in zip(mapped, _patterns(model.abcd), strict=True)
+    )
     o = [s.name for s in model.outputs].index("x_R")
     i = [s.name for s in model.inputs].index("x_i")
-    a = a.reshape(n, n_samples, n).transpose(1, 0, 2)
-    b = b.reshape(n, n_samples, -1).transpose(1, 0, 2)[:, :, i]
-    c = c.reshape(c.shape[0], n_samples, n).transpose(1, 0, 2)[:, o, :]
-    d = d.reshape(d.shape[0], n_samples, -1).transpose(1, 0, 2)[:, o, i]
-    return a, b, -c, -d
+    return a, b[:, :, i], -c[:, o, :], -d[:, o, i]
 
 
 def main(argv: list[str] | None = None) -> None:

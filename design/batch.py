@@ -43,11 +43,25 @@ USAGE = {
 }
 
 
-def _stack(matrix, n_samples: int) -> np.ndarray:
-    """casadi's map horzcats the N results: (r, N·c) -> (N, r, c)."""
-    array = np.array(matrix, dtype=float)
-    rows, cols = array.shape[0], array.shape[1] // n_samples
-    return array.reshape(rows, n_samples, cols).transpose(1, 0, 2)
+def _stack(matrix, n_samples: int, pattern: tuple[np.ndarray, np.ndarray, tuple]) -> np.ndarray:
+    """casadi's map horzcats the N results: (r, N·c) sparse -> (N, r, c) dense.
+
+    Reading the nonzeros and scattering them by the single function's sparsity pattern is
+    ~10x faster than converting the dense DM (which dominated for 1e5 samples).
+    """
+    rows, cols, shape = pattern
+    out = np.zeros((n_samples, *shape))
+    out[:, rows, cols] = np.asarray(matrix.nonzeros()).reshape(n_samples, rows.size)
+    return out
+
+
+def _patterns(function) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
+    patterns = []
+    for i in range(function.n_out()):
+        sparsity = function.sparsity_out(i)
+        r, c = sparsity.get_triplet()
+        patterns.append((np.asarray(r, dtype=int), np.asarray(c, dtype=int), sparsity.shape))
+    return patterns
 
 
 def _respond(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, w: np.ndarray):
@@ -121,7 +135,8 @@ class BatchEvaluator:
         self.base = self.model.parameter_vector(params, controller.vector())
         self.outputs = ("x_p",) if kind == "1mass" else ("x_p", "x_R")
         self.rotor_output = self.outputs[-1]
-        self._maps: dict[int, tuple] = {}
+        self._maps: dict[tuple[int, int], object] = {}
+        self._patterns: dict[int, list] = {}
 
     def parameter_matrix(self, values: np.ndarray) -> np.ndarray:
         values = np.atleast_2d(np.asarray(values, dtype=float))
@@ -141,7 +156,8 @@ class BatchEvaluator:
         key = (id(model), n)
         if key not in self._maps:
             self._maps[key] = model.abcd.map(n)
-        return [_stack(m, n) for m in self._maps[key](p)]
+        patterns = self._patterns.setdefault(id(model), _patterns(model.abcd))
+        return [_stack(m, n, pat) for m, pat in zip(self._maps[key](p), patterns, strict=True)]
 
     def evaluate(
         self,

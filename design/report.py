@@ -803,10 +803,12 @@ def _provenance_section(doc: _Doc, records: Sequence[dict]) -> None:
         method = opt.get("method", "?")
         parts = []
         if method.startswith("optuna"):
-            trials = min(opt["quick_trials"], opt["trials"]) if quick else opt["trials"]
+            trials = opt.get("trials", "?")
+            trials = min(opt.get("quick_trials", trials), trials) if quick else trials
             parts.append(f"{trials} trials")
         if "ipopt" in method:
-            starts = min(opt["quick_starts"], opt["starts"]) if quick else opt["starts"]
+            starts = opt.get("starts", "?")
+            starts = min(opt.get("quick_starts", starts), starts) if quick else starts
             parts.append(f"{starts} starts")
         label = "quick (--quick)" if quick else "full"
         return f"{label}: {', '.join(parts)}" if parts else label
@@ -935,6 +937,7 @@ def _optimizer_section(doc: _Doc, records: Sequence[dict], history: list[str]) -
                     "time [s]",
                     "bandwidth [Hz]",
                     "reason",
+                    "reported best",
                 ],
                 [
                     [
@@ -945,6 +948,7 @@ def _optimizer_section(doc: _Doc, records: Sequence[dict], history: list[str]) -
                         _fmt(s.get("seconds"), ".2f"),
                         _fmt(s.get("bandwidth_hz")),
                         s.get("reason") or "–",
+                        _yes(_same_design(s.get("design"), (r.get("best") or {}).get("variables"))),
                     ]
                     for i, s in enumerate(starts)
                 ],
@@ -955,6 +959,15 @@ def _optimizer_section(doc: _Doc, records: Sequence[dict], history: list[str]) -
             "Best feasible objective vs trial number (Optuna, single "
             f"objective): {', '.join(history)}.",
         )
+
+
+def _same_design(a: dict | None, b: dict | None) -> bool:
+    """Whether two variable mappings are the same design (to ~1e-9 relative)."""
+    if not a or not b or set(a) != set(b):
+        return False
+    return all(
+        math.isclose(_num(a[k]) or 0.0, _num(b[k]) or 0.0, rel_tol=1e-9, abs_tol=1e-15) for k in a
+    )
 
 
 def _best_section(doc: _Doc, records: Sequence[dict]) -> None:
@@ -1070,19 +1083,9 @@ def _metrics_section(
         )
 
     def dominated(e: _Entry, r: dict) -> str:
-        if e.kind == "best" or e.row is None:
-            return "–"
-        row = next(
-            (
-                x
-                for x in r.get("thesis_strategies") or []
-                if x["strategy"] == e.row["strategy"] and x.get("sca") == e.row.get("sca")
-            ),
-            None,
-        )
-        if row is None or not row.get("stable"):
-            return "– (unstable)" if row is not None else "–"
-        return _yes(row.get("dominated_by_best"))
+        if e.row is not None and not e.metrics["stable"]:
+            return "– (unstable)"
+        return _yes(_dominated_value(e, r))
 
     status_heads = ["design", "stable", "within physical limits"]
     status_heads += [f"dominated by best of {_name(r)}" for r in compared]
