@@ -329,3 +329,42 @@ def test_docs_describe_every_metric_method_and_limit():
     docs = (Path(__file__).parents[1] / "docs" / "study-format.md").read_text()
     for name in (*METRICS, *METHODS, *HARDWARE_LIMITS):
         assert f"`{name}`" in docs, name
+
+
+def _robust_study(tmp_path, ranges: str, method: str = "optuna-tpe"):
+    text = (Path(__file__).resolve().parents[1] / "studies" / "robust-bandwidth.toml").read_text()
+    text = text.replace('method = "optuna+ipopt"', f'method = "{method}"')
+    head, _, _ = text.partition("[robust.ranges]")
+    path = tmp_path / "robust.toml"
+    path.write_text(head + "[robust.ranges]\n" + ranges)
+    return path
+
+
+@pytest.mark.parametrize(
+    "ranges, field",
+    [
+        ("blade_mas = 30.0\n", "robust.ranges.blade_mas"),
+        ("blade_mass = [50.0, 20.0]\n", "robust.ranges.blade_mass"),
+        ("blade_mass = 150.0\n", "robust.ranges.blade_mass"),
+        ("blade_mass = [-10.0, 20.0]\n", "robust.ranges.blade_mass"),
+        ("blade_mass = nan\n", "robust.ranges.blade_mass"),
+    ],
+)
+def test_bad_robust_ranges_name_the_field(tmp_path, ranges, field):
+    path = _robust_study(tmp_path, ranges)
+    with pytest.raises(StudyError) as info:
+        load_study(path)
+    assert field in str(info.value) and str(path) in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_robust_ranges_resolve_to_a_box(tmp_path):
+    study = load_study(
+        _robust_study(tmp_path, "blade_mass = 30.0\nblade_stiffness = [6e3, 1.2e4]\n")
+    )
+    box = study.robust.box(study.plant_parameters())
+    nominal = study.plant_parameters().blade_mass
+    assert box["blade_mass"] == pytest.approx((0.7 * nominal, 1.3 * nominal))
+    assert box["blade_stiffness"] == (6e3, 1.2e4)
+    with pytest.raises(StudyError, match="robust"):
+        load_study(_robust_study(tmp_path, "blade_mass = 30.0\n", method="ipopt"))
