@@ -3,7 +3,9 @@
 The system is given by plain numpy arrays ``A`` (n×n), ``B`` ((n,) or (n, 1)), ``C`` ((n,) or
 (1, n)) and a scalar ``D``; its transfer function is ``G(s) = C (sI - A)^{-1} B + D``.  Every
 function is pure (no state, no caching between calls) and cheap enough to be called ~1e4 times by
-a design optimiser (≈0.1–1 ms per frequency-domain metric for 7 states).
+a design optimiser: for a well-scaled 7-state system ≈0.5 ms per bandwidth, ≈0.7 ms per resonant
+peak, ≈1.2 ms for the loop margins, a few ms for the step metrics (single-threaded BLAS;
+``OPENBLAS_NUM_THREADS=1`` is faster for these tiny matrices).
 
 Conventions
 -----------
@@ -21,8 +23,9 @@ Conventions
 Numerical method (frequency domain)
 -----------------------------------
 ``G(jω)`` is evaluated exactly from the state space: through the modal (partial-fraction) form
-``D + Σ r_i/(jω - λ_i)`` when the eigenvector matrix is well conditioned (cond ≤ 1e4), else with
-LU solves of ``(jωI - A) x = B``.  No transfer-function polynomial is ever formed (polynomial
+``D + Σ r_i/(jω - λ_i)`` when the eigenvector matrix is well conditioned (cond ≤ 1e4), else by
+back substitution in the complex Schur form ``A = Z T Z^H`` (backward stable, also for defective
+A).  No transfer-function polynomial is ever formed (polynomial
 coefficients of a system spanning 0.5–2000 rad/s are badly conditioned).
 
 Roots in ω (−3 dB crossings, crossovers, stationary points of ``|G|``) are bracketed on a
@@ -314,6 +317,11 @@ class _System:
             self.modal = bool(np.isfinite(self.cond_v) and self.cond_v <= _MODAL_COND_MAX)
             if self.modal:
                 self.res = (c @ v) * np.linalg.solve(v, b.astype(complex))
+            else:  # complex Schur form A = Z T Z^H: back substitution, backward stable
+                t, z = sla.schur(a.astype(complex), output="complex")
+                self.schur_t = t
+                self.schur_b = z.conj().T @ b
+                self.schur_c = c @ z
         self.rho = float(np.max(np.abs(self.lam))) if n else 0.0
         self._zeros: NDArray[np.complex128] | None = None
         self._origin: _Origin | None = None
@@ -363,9 +371,17 @@ class _System:
         s = 1j * w
         if self.modal:
             return self.d + (self.res / (s[:, None] - self.lam)).sum(axis=1)
-        m = s[:, None, None] * self.eye - self.a
-        x = np.linalg.solve(m, np.broadcast_to(self.bc, (len(w), self.n))[..., None])
-        return x[..., 0] @ self.c + self.d
+        return self.schur_c @ self._tri_solve(s, self.schur_b) + self.d
+
+    def _tri_solve(self, s: NDArray[np.complex128], rhs: NDArray[np.complex128]) -> NDArray:
+        """Solve (s_k I - T) x_k = rhs_k for all k (rhs (n,) or (n, m)); returns (n, m)."""
+        t = self.schur_t
+        n = self.n
+        x = np.empty((n, len(s)), complex)
+        for i in range(n - 1, -1, -1):
+            acc = rhs[i] + t[i, i + 1 :] @ x[i + 1 :]
+            x[i] = acc / (s - t[i, i])
+        return x
 
     def g_and_dg(
         self, w: NDArray[np.float64]
@@ -376,10 +392,9 @@ class _System:
             q = 1.0 / (s[:, None] - self.lam)
             rq = self.res * q
             return self.d + rq.sum(axis=1), -1j * (rq * q).sum(axis=1)
-        m = s[:, None, None] * self.eye - self.a
-        x = np.linalg.solve(m, np.broadcast_to(self.bc, (len(w), self.n))[..., None])
-        y = np.linalg.solve(m, x)
-        return x[..., 0] @ self.c + self.d, -1j * (y[..., 0] @ self.c)
+        x = self._tri_solve(s, self.schur_b)
+        y = self._tri_solve(s, x)
+        return self.schur_c @ x + self.d, -1j * (self.schur_c @ y)
 
     def g1(self, w: float) -> complex:
         """G(jω) at one ω (rad/s); the scalar path used inside root finding."""
@@ -655,7 +670,7 @@ def frequency_response(
 ) -> NDArray[np.complex128]:
     """Complex frequency response ``G(j2πf)`` for frequencies ``f`` in Hz (any shape).
 
-    Exact evaluation (modal form or LU solves, see the module docstring).  At a pole on the
+    Exact evaluation (modal or Schur form, see the module docstring).  At a pole on the
     imaginary axis the result is ``inf``/``nan``.
     """
     sys = _System(*_check_system(A, B, C, D))
@@ -671,8 +686,8 @@ def frequency_response(
 def _crossings(sys: _System, level: float) -> tuple[list[float], list[int]]:
     """All sign-changing crossings ω > 0 (rad/s) of ``|G(jω)| = level``, with direction.
 
-    Direction −1: |G| goes from ≥ level to < level as ω increases; +1 the reverse.  The DC value
-    ``sys.dc`` is used at ω = 0, so a crossing below the first grid point is found too.
+    Direction −1: |G| goes from above to below the level as ω increases; +1 the reverse.  The DC
+    value ``sys.dc`` is used at ω = 0, so a crossing below the first grid point is found too.
     """
     gap = abs(abs(sys.d) - level)
     if gap > 1e-12 * level:
@@ -790,12 +805,18 @@ def bandwidth_hz(
     module docstring, sign changes of ``|G|²/γ² - 1`` (exact state-space evaluation, the DC value
     at ω = 0) are bracketed and refined with ``brentq``.  The polynomial alternative
     ``|N(jω)|² - γ²|D(jω)|²`` was rejected: forming the polynomials from a state space with poles
-    from 0.5 to 2000 rad/s loses many digits.
+    from 0.5 to 2000 rad/s loses many digits.  Grid values within 1e-11 of the line carry no sign
+    (rounding), and the grid ends at the rigorous bound of the module docstring.
+
+    A ``|D| = γ`` (no such bound) grid ends at 1e6× the fastest pole or zero.
 
     Examples
     --------
-    >>> round(bandwidth_hz([[-1.0]], [1.0], [-1.5], 0.0) * 2 * 3.141592653589793, 9)
-    1.0
+    -1.5·10/(s + 10): |G| = 1.5·10^(-3/20) at ω = 10·sqrt(10^0.3 - 1) rad/s
+
+    >>> import math
+    >>> round(bandwidth_hz([[-10.0]], [10.0], [-1.5], 0.0) * 2 * math.pi, 6)
+    9.976283
     """
     return _bandwidths(A, B, C, D, drop_db, require_stable)[0]
 
@@ -1006,9 +1027,12 @@ def _phase_rad(sys: _System, w_targets: NDArray[np.float64]) -> NDArray[np.float
     org = sys.origin
     k, sgn = org.order, org.sign  # G ≈ K s^k near the origin, sgn = sign(K)
     g_min = float(ref.min()) if ref.size else 1.0
-    # start far below every feature but far above the rounding-level poles at the origin
+    # Start well below every feature (the residual angle of G/(K s^k) there is then small, so
+    # the branch is unambiguous; its value is computed exactly) but far above the rounding-level
+    # eigenvalues δ of poles at the origin (a Jordan chain of length 3 gives δ ~ 1e-6‖A‖, and
+    # the resolvent next to it is accurate only to ~eps‖A‖³/ω³).
     delta = float(np.max(np.abs(sys.lam[np.abs(sys.lam) <= org.pole_tol]), initial=0.0))
-    w0 = 1e-6 * g_min if 1e-6 * g_min > 1e3 * delta else min(math.sqrt(delta * g_min), 1e-3 * g_min)
+    w0 = 1e-3 * g_min if 1e-3 * g_min > 1e3 * delta else math.sqrt(delta * g_min)
     phi0 = 0.5 * math.pi * k + float(np.angle(sys.g1(w0) / ((1j * w0) ** k * sgn)))
     if pos.size == 0:
         return np.full(w_targets.shape, 0.5 * math.pi * k)
@@ -1138,9 +1162,13 @@ def loop_margins(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike) -> Loop
     when ``L(0)`` is finite and negative (as in python-control: the loop then has positive DC
     feedback).  Candidates: imaginary-axis zeros of ``L(s) - L(-s)``; gain crossovers:
     Hamiltonian crossings of ``|L| = 1``; both merged into the adaptive grid and refined with
-    ``brentq``.  Tangential touches (no sign change) are not crossings.  A margin's stability
-    meaning requires the usual Nyquist assumptions (e.g. a stable or integrating ``L``); the
-    numbers are returned regardless.
+    ``brentq``.  Tangential touches (no sign change) are not crossings, nor is a stretch where
+    ``|L| = 1`` or ``∠L = -180°`` holds identically to rounding (an all-pass ``|L| ≡ 1``, a
+    double integrator's flat -180°): python-control then reports arbitrary points.  Phase
+    crossovers are searched up to 1e4× the fastest pole/zero (beyond, ``G(jω)`` is below rounding
+    of its partial fractions and python-control's polynomial method reports spurious crossovers
+    at ~1e8 rad/s).  A margin's stability meaning requires the usual Nyquist assumptions (e.g. a
+    stable or integrating ``L``); the numbers are returned regardless.
     """
     sys = _System(*_check_system(A, B, C, D))
 
