@@ -48,7 +48,7 @@ def ipopt_warm_start(study_file: Path) -> tuple[float, float, float, np.ndarray]
     rng = np.random.default_rng(0)
     low, high = np.array(problem.low), np.array(problem.high)
     start = np.clip(optimum * (1 + 0.05 * rng.standard_normal(len(low))), low, high)
-    warm = solve_bandwidth(problem, starts=[start], n_random=0)
+    warm = solve_bandwidth(problem, starts=[start], n_random=0, warm_start=True)
     s = warm.starts[0]
     if not s.success:
         print(f"  warm start did not succeed: {s.status} {s.reason}")

@@ -163,6 +163,7 @@ class _Formulation:
         problem: BandwidthProblem,
         samples: Sequence[PlantParameters] | None = None,
         max_iter: int = 200,
+        warm_start: bool = False,
     ) -> None:
         started = time.perf_counter()
         self.problem = problem
@@ -205,6 +206,15 @@ class _Formulation:
             "ipopt.hessian_approximation": "limited-memory",
             "ipopt.max_iter": int(max_iter),
         }
+        if warm_start:  # start near a solution: a small barrier keeps the active set
+            opts.update(
+                {
+                    "ipopt.warm_start_init_point": "yes",
+                    "ipopt.mu_init": 1e-5,
+                    "ipopt.warm_start_bound_push": 1e-8,
+                    "ipopt.warm_start_mult_bound_push": 1e-8,
+                }
+            )
         self.n_samples = n
         self.solver = ca.nlpsol("bandwidth", "ipopt", nlp, opts)
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
@@ -231,9 +241,14 @@ def solve_bandwidth(
     n_random: int = 4,
     seed: int = 0,
     max_iter: int = 200,
+    warm_start: bool = False,
 ) -> IpoptResult:
-    """Multi-start IPOPT: the given starts (design values) plus ``n_random`` Sobol points."""
-    form = _Formulation(problem, max_iter=max_iter)
+    """Multi-start IPOPT: the given starts (design values) plus ``n_random`` Sobol points.
+
+    ``warm_start=True`` tells IPOPT the starts are near a solution (small initial barrier),
+    which is what re-solving after a small change (a gain table's next point) needs.
+    """
+    form = _Formulation(problem, max_iter=max_iter, warm_start=warm_start)
     lo, hi = form.lo, form.hi
     points = [np.clip((np.asarray(s, float) - lo) / (hi - lo), 0, 1) for s in starts]
     if n_random:
