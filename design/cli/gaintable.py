@@ -1,0 +1,194 @@
+"""``swashlab table run``, ``swashlab export`` and ``swashlab import``: gain tables.
+
+``table run FILE`` optimises a scheduled study at each operating point and writes
+``<results>/gain-table.json``; ``export RESULT --format csv|json|mat`` writes a gain table (or a
+study result's best design, as one row) for other tools; ``import TABLE`` (alias
+``evaluate-table``) reads a table back, re-evaluates every row and checks that it reproduces the
+stored metrics (exit 1 if not), or with ``--at VALUE`` evaluates the interpolated design.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from .output import print_json, table
+
+EXIT_NOT_REPRODUCED = 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("table", help="gain tables: a study optimised per operating point")
+    commands = parser.add_subparsers(dest="table_command", required=True)
+    run = commands.add_parser("run", help="run a scheduled study file, write gain-table.json")
+    run.add_argument("file", help="study file (TOML) with a [schedule] table")
+    run.add_argument("--quick", action="store_true", help="quick_starts at the first point")
+    run.add_argument("--json", action="store_true", help="the whole record as JSON")
+    run.set_defaults(run=_run)
+
+    export = sub.add_parser("export", help="write a gain table as CSV, JSON or MATLAB .mat")
+    export.add_argument(
+        "result", help="gain-table.json (or its folder), or a study's result.json (one row)"
+    )
+    export.add_argument(
+        "--format",
+        choices=("csv", "json", "mat"),
+        default=None,
+        help="output format (default: from --out's suffix)",
+    )
+    export.add_argument(
+        "--out",
+        default=None,
+        help="output file (default: gain-table.<format> / best-design.<format> beside RESULT)",
+    )
+    export.set_defaults(run=_export)
+
+    imp = sub.add_parser(
+        "import",
+        aliases=["evaluate-table"],
+        help="re-evaluate a gain table (CSV, JSON or MAT), or its interpolated design --at",
+    )
+    imp.add_argument("table", help="gain table: .csv, .json, .mat, or a results folder")
+    imp.add_argument(
+        "--at",
+        type=float,
+        default=None,
+        metavar="VALUE",
+        help="evaluate the design linearly interpolated at this scheduling value",
+    )
+    imp.add_argument("--json", action="store_true", help="machine-readable output")
+    imp.set_defaults(run=_import)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from swashlab.design.gain_table import load_schedule, run_schedule
+
+    scheduled = load_schedule(args.file)
+    variable = scheduled.schedule.variable
+
+    def progress(done: int, total: int, row: dict) -> None:
+        if not args.json:
+            print(
+                f"point {done}/{total}: {variable} = {row[variable]:.6g}: {row['status']}, "
+                f"{'feasible' if row['feasible'] else 'INFEASIBLE'}",
+                file=sys.stderr,
+            )
+
+    record = run_schedule(scheduled, quick=args.quick, progress=progress)
+    if args.json:
+        print_json(record)
+        return 0
+    _print_rows(record)
+    print(f"\n{len(record['rows'])} operating points in {record['seconds']:.1f} s")
+    print(f"table: {scheduled.table_path}")
+    return 0
+
+
+def _print_rows(record: dict) -> None:
+    units = record["units"]
+    schedule = record["schedule"]
+    columns = [schedule["variable"]] if schedule else []
+    columns += [v["column"] for v in record["variables"]]
+    columns += ["x_R_bandwidth_hz", "x_R_peak_db", "phase_margin_deg", "feasible", "status"]
+    headers = [c if units[c] == "-" else f"{c} [{units[c]}]" for c in columns]
+    print(table(headers, [[_fmt(row[c]) for c in columns] for row in record["rows"]]))
+
+
+def _fmt(value) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "NO"
+    if isinstance(value, float):
+        return f"{value:.6g}" if math.isfinite(value) else str(value)
+    return str(value)
+
+
+def _export(args: argparse.Namespace) -> int:
+    from swashlab.design.gain_table import export_table
+
+    fmt = args.format
+    if fmt is None:
+        suffix = (args.out or "").rpartition(".")[2].lower() if args.out else ""
+        if suffix not in ("csv", "json", "mat"):
+            raise ValueError("--format: required (csv, json or mat) unless --out ends in one")
+        fmt = suffix
+    path = export_table(args.result, fmt, args.out)
+    print(f"wrote {path} ({fmt})")
+    return 0
+
+
+def _import(args: argparse.Namespace) -> int:
+    from swashlab.design.gain_table import interpolate, load_table, reevaluate
+
+    data = load_table(args.table)
+    if args.at is not None:
+        report = interpolate(data, args.at)
+        if args.json:
+            print_json(report)
+        else:
+            _print_interpolated(report)
+        return 0
+    report = reevaluate(data)
+    if args.json:
+        print_json(report)
+    else:
+        variable = report["variable"]
+        print(
+            table(
+                [variable or "row", "stable", "feasible", "max rel. difference", "worst column"],
+                [
+                    (
+                        _fmt(r["value"]) if variable else i,
+                        _fmt(r["stable"]),
+                        _fmt(r["feasible"]),
+                        f"{r['max_relative_difference']:.3g}",
+                        r["worst_column"] or "-",
+                    )
+                    for i, r in enumerate(report["rows"])
+                ],
+            )
+        )
+        verdict = "reproduced" if report["reproduced"] else "NOT reproduced"
+        print(
+            f"\nmax relative difference {report['max_relative_difference']:.3g} "
+            f"(tolerance {report['tolerance']:g}): {verdict}"
+        )
+    return 0 if report["reproduced"] else EXIT_NOT_REPRODUCED
+
+
+def _print_interpolated(report: dict) -> None:
+    lo, hi = report["between"]
+    print(
+        f"{report['variable']} = {report['at']:.6g} {report['unit']}: linear between "
+        f"{lo:.6g} and {hi:.6g} (weight {report['weight']:.4g})"
+    )
+    print(
+        table(
+            ["variable", "value", "unit"],
+            [(c, v, report["units"][c]) for c, v in report["design"].items()],
+        )
+    )
+    print(
+        f"\n{'stable' if report['stable'] else 'UNSTABLE'} "
+        f"(max real pole {report['max_real_pole']:.4g} 1/s), "
+        f"{'meets every constraint' if report['feasible'] else 'violates a constraint'}"
+    )
+    print(table(["metric", "value"], [(k, _fmt(v)) for k, v in report["metrics"].items()]))
+    if report["constraints"]:
+        print()
+        print(
+            table(
+                ["constraint", "value", "min", "max", "margin", "ok"],
+                [
+                    (
+                        c["constraint"],
+                        _fmt(c["value"]),
+                        "-" if c["min"] is None else _fmt(c["min"]),
+                        "-" if c["max"] is None else _fmt(c["max"]),
+                        _fmt(c["margin"]),
+                        "yes" if c["satisfied"] else "NO",
+                    )
+                    for c in report["constraints"]
+                ],
+            )
+        )
