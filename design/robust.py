@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -29,7 +30,7 @@ from .optimize_optuna import ConstraintSpec, ObjectiveSpec
 
 __all__ = ["RobustEvaluator", "exchange_ipopt", "sample_set", "worst_case"]
 
-EXCHANGE_ROUNDS = 4
+EXCHANGE_ROUNDS = 8
 ACTIVE_START = 4  # nominal + the worst few samples of the start design
 
 
@@ -91,7 +92,9 @@ class RobustEvaluator:
         }
         for key, worse_up in self.larger_is_worse.items():
             data = np.where(full["stable"], full[key], np.nan)
-            out[key] = np.nanmax(data, axis=1) if worse_up else np.nanmin(data, axis=1)
+            with warnings.catch_warnings():  # a design unstable on every sample: nan is right
+                warnings.simplefilter("ignore", RuntimeWarning)
+                out[key] = np.nanmax(data, axis=1) if worse_up else np.nanmin(data, axis=1)
         return out
 
 

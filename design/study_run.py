@@ -511,13 +511,16 @@ def _run_robust(ctx: _Context, quick: bool, progress) -> tuple[dict, dict, dict]
         for c in constraints:
             violation = np.maximum(violation, np.where(stable, c.violation(full[c.key][0]), 1e3))
         worst = worst_case(robust, design, key)
+        violating = int((violation > CONSTRAINT_RTOL).sum())
         return {
             "variables": dict(zip(ctx.variables, map(float, design), strict=True)),
             "nominal_" + key: worst["nominal"],
             "worst_" + key: worst["value"],
             "worst_sample": dict(zip(names, map(float, samples[worst["sample"]]), strict=True)),
             "all_samples_stable": worst["all_stable"],
-            "samples_violating_constraints": int((violation > CONSTRAINT_RTOL).sum()),
+            "samples_violating_constraints": violating,
+            # the robust objective proper: the worst case with every constraint holding
+            "worst_feasible_" + key: worst["value"] if violating == 0 else None,
         }
 
     robust_record = {
