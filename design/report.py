@@ -1243,6 +1243,76 @@ def _verdict(value: bool | None) -> str:
     return {True: "reproduced", False: "not reproduced", None: "cannot be checked"}[value]
 
 
+def _robust_section(doc: _Doc, records: Sequence[dict]) -> None:
+    """Robust (multi-model) records: the robust design beside the nominal optimum."""
+    robust = [r for r in records if r.get("robust")]
+    if not robust:
+        return
+    doc.h(2, "Robustness over the parameter box")
+    for r in robust:
+        info = r["robust"]
+        key = next(
+            k[len("worst_") :]
+            for k in info["robust_design"]
+            if k.startswith("worst_") and not k.startswith("worst_feasible") and k != "worst_sample"
+        )
+        doc.h(3, _name(r))
+        ranges = ", ".join(
+            f"{n} {_fmt(lo, '.4g')} … {_fmt(hi, '.4g')}" for n, (lo, hi) in info["ranges"].items()
+        )
+        doc.p(
+            f"{info['samples']} plant samples (nominal, "
+            f"{'the box vertices, ' if info['vertices'] else ''}Sobol points) over: {ranges}."
+        )
+        rows = []
+        for label, entry in (
+            ("robust design", info["robust_design"]),
+            ("nominal optimum", info.get("nominal_optimum")),
+        ):
+            if not entry:
+                continue
+            rows.append(
+                [
+                    label,
+                    _fmt(entry["nominal_" + key]),
+                    _fmt(entry["worst_" + key]),
+                    _fmt(entry["worst_feasible_" + key])
+                    if entry.get("worst_feasible_" + key) is not None
+                    else "none (violates)",
+                    str(entry["samples_violating_constraints"]),
+                    _yes(entry["all_samples_stable"]),
+                ]
+            )
+        doc.table(
+            [
+                "design",
+                f"nominal {key}",
+                f"worst {key}",
+                "worst with every constraint",
+                "samples violating",
+                "all stable",
+            ],
+            rows,
+        )
+        if info.get("nominal_optimum"):
+            r_, n_ = info["robust_design"], info["nominal_optimum"]
+            if n_["samples_violating_constraints"] and not r_["samples_violating_constraints"]:
+                verdict = (
+                    "the robust design meets every constraint on every sample; the nominal "
+                    f"optimum violates a constraint on {n_['samples_violating_constraints']}"
+                    " of them, so it has no feasible worst case"
+                )
+            else:
+                verdict = (
+                    f"worst-case gain {_fmt(info.get('worst_case_gain'))} Hz over the "
+                    "nominal optimum"
+                )
+            doc.p(
+                f"Verdict: {verdict}. Robustness costs {_fmt(info.get('cost_at_nominal'))} Hz"
+                " of bandwidth at the nominal plant."
+            )
+
+
 def _claims_section(doc: _Doc, records: Sequence[dict], reference: dict) -> dict[str, Any]:
     doc.h(2, "What the thesis claims and what this model says")
     t = THESIS_CLAIMS
@@ -1409,6 +1479,7 @@ def _build(records: list[dict], folder: Path) -> None:
             f"two): {', '.join(skipped)}."
         )
     _best_section(doc, records)
+    _robust_section(doc, records)
     table = _metrics_section(doc, records, entries, reference, bode)
     claims = _claims_section(doc, records, reference)
 
