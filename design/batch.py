@@ -33,7 +33,6 @@ from .controller import ControllerParameters, ControllerStructure
 __all__ = ["BatchEvaluator"]
 
 L_PER_MIN = 6e4
-MARGIN_GRID_HZ = np.logspace(-2, 3.5, 90)
 USAGE = {
     "x_v": "spool_opening_m",
     "Q_L": "flow_l_per_min",
@@ -226,7 +225,7 @@ class BatchEvaluator:
                     g = g * L_PER_MIN
                 result[f"sine.{key}"] = np.where(ok, g, np.nan)
         if margins:
-            result["phase_margin_deg"] = np.where(stable, self._phase_margin(p), np.nan)
+            result["phase_margin_deg"] = np.where(stable, self._phase_margin(p, modal), np.nan)
         return result
 
     @staticmethod
@@ -237,49 +236,41 @@ class BatchEvaluator:
         g = modal.response(b, c, d, grid) / np.sign(dc)[:, None]
         return np.degrees(np.unwrap(np.angle(g), axis=1)[:, -1])
 
-    def _phase_margin(self, p: np.ndarray) -> np.ndarray:
-        """Smallest phase margin over the gain crossovers of L = −x_v_cmd/x_v_break [deg]."""
-        a, b, c, d = self._matrices(self.broken, p)
+    def _phase_margin(self, p: np.ndarray, closed: _Modal) -> np.ndarray:
+        """Smallest phase margin over the gain crossovers of L = −x_v_cmd/x_v_break [deg].
+
+        Closing the break gives the closed loop A (no feedthrough from x_v_break to x_v_cmd),
+        so with T = c_cmd (sI − A)⁻¹ b_brk, L = −T/(1 + T) and |L| = 1 exactly where
+        Re T(jω) = −1/2: a real rational function of ω² with the closed loop's poles, whose
+        crossings are all bracketed with certified bounds (the sweep's algorithm) — no grid can
+        miss a pair of crossovers. Samples the certified path cannot settle are computed
+        exactly with :func:`swashlab.design.metrics.loop_margins`.
+        """
+        from . import metrics
+        from .sweep import _margins_from_t
+
+        a_b, b_b, c_b, d_b = self._matrices(self.broken, p)
         o = [s.name for s in self.broken.outputs].index("x_v_cmd")
         i = [s.name for s in self.broken.inputs].index("x_v_break")
-        b, c, d = b[:, :, i], c[:, o, :], d[:, o, i]
-        modal = _Modal(a)
-        r = modal.residues(b, c)
-        n = a.shape[0]
-        grid = np.tile(2 * np.pi * MARGIN_GRID_HZ, (n, 1))
-        log_mag = np.log(np.abs(modal.response(b, c, d, grid, r)))
-        margins = np.full(n, np.inf)
-        above = log_mag >= 0
-        for k in np.flatnonzero(np.any(above[:, :-1] != above[:, 1:], axis=0)):
-            idx = np.flatnonzero(above[:, k] != above[:, k + 1])
-            lo, hi = grid[idx, k], grid[idx, k + 1]
-            sub = _Subset(modal, idx)
-            f_lo = log_mag[idx, k]
-            for _ in range(45):  # bisection in log w: 2^-45 of a grid step, ~1e-14 relative
-                mid = np.sqrt(lo * hi)
-                f_mid = np.log(np.abs(sub.response(b[idx], c[idx], d[idx], mid, r[idx])))
-                left = np.sign(f_mid) == np.sign(f_lo)
-                lo, f_lo = np.where(left, mid, lo), np.where(left, f_mid, f_lo)
-                hi = np.where(left, hi, mid)
-            # The open loop integrates (cond(A) ~ 1e17): polish the crossing with secant steps
-            # on direct solves, so the margin does not inherit the modal form's ~1e-8 error.
-            x0, x1 = np.log(lo), np.log(hi)
-            f0 = np.log(np.abs(_respond(a[idx], b[idx], c[idx], d[idx], np.exp(x0))))
-            f1 = np.log(np.abs(_respond(a[idx], b[idx], c[idx], d[idx], np.exp(x1))))
-            for _ in range(4):
-                step = np.where(f1 != f0, f1 * (x1 - x0) / np.where(f1 != f0, f1 - f0, 1.0), 0.0)
-                x0, f0 = x1, f1
-                x1 = x1 - step
-                f1 = np.log(np.abs(_respond(a[idx], b[idx], c[idx], d[idx], np.exp(x1))))
-            loop = -_respond(a[idx], b[idx], c[idx], d[idx], np.exp(x1))
-            pm = np.mod(np.degrees(np.angle(loop)), 360.0) - 180.0
-            margins[idx] = np.where(np.abs(pm) < np.abs(margins[idx]), pm, margins[idx])
+        b_brk, c_cmd, d_cmd = b_b[:, :, i], c_b[:, o, :], d_b[:, o, i]
+        n = p.shape[1]
+        margins = np.full(n, np.nan)
+        identity = np.all(d_cmd == 0.0) and np.allclose(
+            a_b + b_brk[:, :, None] * c_cmd[:, None, :],
+            closed.a,
+            rtol=1e-12,
+            atol=1e-12 * np.abs(a_b).max(),
+        )
+        fast = ~closed.direct if identity else np.zeros(n, dtype=bool)
+        exact = list(np.flatnonzero(~fast))
+        if fast.any():
+            idx = np.flatnonzero(fast)
+            r = closed.residues(b_brk[idx], c_cmd[idx])
+            value, failed = _margins_from_t(closed.lam[idx], r, np.zeros(idx.size))
+            margins[idx] = value
+            exact += list(idx[failed])
+        for k in exact:
+            margins[k] = metrics.loop_margins(
+                a_b[k], -b_brk[k], c_cmd[k], -d_cmd[k]
+            ).phase_margin_deg
         return margins
-
-
-class _Subset(_Modal):
-    """The rows ``idx`` of a :class:`_Modal` (no new decomposition)."""
-
-    def __init__(self, modal: _Modal, idx: np.ndarray) -> None:
-        self.a, self.lam, self.v, self.w = modal.a[idx], modal.lam[idx], modal.v[idx], modal.w[idx]
-        self.direct = modal.direct[idx]

@@ -11,7 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import evaluate, kinematics, model, strategies, study
+from . import certify, evaluate, gaintable, kinematics, model, strategies, study, sweep
 
 __all__ = ["main"]
 
@@ -35,6 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.register(sub)
     strategies.register(sub)
     study.register(sub)
+    sweep.register(sub)
+    certify.register(sub)
+    gaintable.register(sub)
     return parser
 
 

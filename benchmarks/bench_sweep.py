@@ -1,0 +1,149 @@
+"""Benchmark of :func:`swashlab.design.sweep.run_sweep` on the shipped robust sweep.
+
+Run from the repository root (after ``swashlab study run studies/max-bandwidth-extended.toml``,
+whose best design the sweep uses)::
+
+    python benchmarks/bench_sweep.py [--samples 1000000] [--threads 1] [--engine fast]
+
+It runs ``studies/robust-sweep.toml`` (the 13-state 3-mass closed loop, six rotor parameters,
+Sobol) with ``--samples`` samples into a temporary folder and prints the wall and CPU seconds,
+µs/sample, the split between matrix generation and the metrics (eigen-decomposition, rotor
+channel, phase margin, usage) and writing, and the peak RSS (``resource.getrusage``).
+
+Before that it compares ways of producing the closed-loop matrices on ``--matrix-samples``
+samples: ``Function.map`` of the models' interpreted ``abcd`` (what ``BatchEvaluator`` does,
+closed and broken loop), the same with ``map(N, "thread", 2)``, and the compiled C function of
+:class:`~swashlab.design.sweep.SweepEvaluator`; and times ``BatchEvaluator.evaluate`` on
+``--batch-samples`` samples for reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from swashlab.design.batch import BatchEvaluator
+from swashlab.design.sweep import SweepEvaluator, _scale, load_sweep, run_sweep, sample_unit
+
+SWEEP = Path(__file__).resolve().parent.parent / "studies" / "robust-sweep.toml"
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
+
+
+def _timed(fn, repeat: int = 3) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def compare_matrices(sweep, n: int) -> None:
+    d = sweep.design
+    batch = BatchEvaluator(d.kind, d.structure, d.params, d.controller, sweep.variables)
+    u = next(sample_unit("sobol", len(sweep.variables), n, seed=1, chunk=n))
+    values = _scale(u, sweep.low, sweep.high)
+    p = batch.parameter_matrix(values)
+    serial = [m.abcd.map(n) for m in (batch.model, batch.broken)]
+    threaded = [m.abcd.map(n, "thread", 2) for m in (batch.model, batch.broken)]
+
+    def run(maps) -> None:
+        for f in maps:
+            [np.asarray(x) for x in f(p)]
+
+    fast = SweepEvaluator(d, sweep.variables)
+    state = "loaded" if fast.compiled else "NOT compiled: " + fast.function.reason
+    rows = [
+        ("Function.map (interpreted, closed + broken loop)", _timed(lambda: run(serial))),
+        ('Function.map(N, "thread", 2)', _timed(lambda: run(threaded))),
+        (
+            f"compiled C ({state})",
+            _timed(lambda: fast.matrices(values)),
+        ),
+    ]
+    print(f"matrix generation, {n} samples:")
+    for label, seconds in rows:
+        print(f"  {label:55s} {seconds / n * 1e6:8.2f} µs/sample")
+
+
+def time_batch(sweep, n: int) -> None:
+    d = sweep.design
+    batch = BatchEvaluator(d.kind, d.structure, d.params, d.controller, sweep.variables)
+    u = next(sample_unit("sobol", len(sweep.variables), n, seed=2, chunk=n))
+    values = _scale(u, sweep.low, sweep.high)
+    t = time.perf_counter()
+    batch.evaluate(values)
+    seconds = time.perf_counter() - t
+    print(f"BatchEvaluator.evaluate, {n} samples: {seconds / n * 1e6:.1f} µs/sample (reference)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=1_000_000)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--engine", choices=("fast", "batch"), default="fast")
+    parser.add_argument("--chunk", type=int, default=4096)
+    parser.add_argument("--matrix-samples", type=int, default=16384)
+    parser.add_argument("--batch-samples", type=int, default=4096)
+    parser.add_argument("--keep", type=Path, default=None, help="results folder to keep")
+    args = parser.parse_args(argv)
+    try:
+        sweep = load_sweep(SWEEP).with_samples(args.samples)
+    except ValueError as exc:
+        print(f"bench_sweep: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"{SWEEP.name}: {sweep.design.kind} ({sweep.design.structure.key}), "
+        f"{len(sweep.variables)} parameters, {args.samples} samples, engine {args.engine}, "
+        f"{args.threads} thread(s), chunk {args.chunk}"
+    )
+    if args.matrix_samples:
+        compare_matrices(sweep, args.matrix_samples)
+    if args.batch_samples:
+        time_batch(sweep, args.batch_samples)
+    rss_before = _peak_rss_mb()
+    with tempfile.TemporaryDirectory() as tmp:
+        out = args.keep or Path(tmp)
+        summary = run_sweep(
+            sweep,
+            progress=False,
+            engine=args.engine,
+            chunk=args.chunk,
+            threads=args.threads,
+            results_dir=out,
+        )
+        size = (out / "samples.parquet").stat().st_size / 1e6
+    t = summary["timing"]
+    rows = summary["sweep"]["rows"]
+    per = {k: v / rows * 1e6 for k, v in t["metrics_split_seconds"].items()}
+    print(
+        f"\nrun_sweep: {rows} rows in {t['seconds']:.1f} s wall ({t['cpu_seconds']:.1f} s CPU), "
+        f"{t['us_per_sample']:.1f} µs/sample; "
+        f"summary + plots {t['total_seconds'] - t['seconds']:.1f} s"
+    )
+    print(
+        f"  matrices (compiled={summary['engine']['compiled_matrices']}): "
+        f"{t['matrices_seconds']:.2f} s ({t['matrices_seconds'] / rows * 1e6:.2f} µs/sample)"
+    )
+    print(
+        f"  metrics: {t['metrics_seconds']:.1f} s "
+        f"({t['metrics_seconds'] / rows * 1e6:.1f} µs/sample)"
+        + (": " + ", ".join(f"{k} {v:.1f}" for k, v in per.items()) + " µs/sample" if per else "")
+    )
+    print(f"  writing samples.parquet ({size:.0f} MB): {t['write_seconds']:.1f} s")
+    print(f"  peak RSS {_peak_rss_mb():.0f} MB (before the sweep {rss_before:.0f} MB)")
+    print(f"  stable {summary['stable_fraction']:.4%}, yield {summary['yield']['fraction']:.4%}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

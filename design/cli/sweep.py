@@ -1,0 +1,120 @@
+"""``swashlab sweep FILE``: a parameter-range robustness sweep of one design."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .output import print_json, table
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "sweep",
+        help="robustness sweep of a design over plant-parameter ranges",
+        description="Sample the ranges of a sweep file, evaluate the design at every sample and "
+        "write samples.parquet, summary.json/.md and plots into the sweep's results folder.",
+    )
+    parser.add_argument("file", help="sweep file (TOML, see docs/sweep-format.md)")
+    parser.add_argument(
+        "--samples",
+        type=int,
+        default=None,
+        help="override [sweep] samples (sobol, lhs, montecarlo)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument(
+        "--heatmap",
+        nargs=3,
+        metavar=("METRIC", "PARAM_X", "PARAM_Y"),
+        default=None,
+        help="median METRIC per bin over two swept parameters (default x_R.peak_db over the "
+        "first two); redrawn from the stored samples when the sweep is unchanged",
+    )
+    parser.add_argument(
+        "--engine",
+        choices=("fast", "batch"),
+        default="fast",
+        help="fast: shared eigen-decomposition, compiled matrices (default); batch: "
+        "BatchEvaluator as is (slower, same numbers)",
+    )
+    parser.add_argument(
+        "--threads", type=int, default=1, help="chunks evaluated at once (default 1)"
+    )
+    parser.add_argument("--chunk", type=int, default=4096, help="samples per chunk (default 4096)")
+    parser.set_defaults(run=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from swashlab.design import sweep as sw
+
+    sweep = sw.load_sweep(args.file)
+    if args.samples is not None:
+        sweep = sweep.with_samples(args.samples)
+    for name in ("threads", "chunk"):
+        value = getattr(args, name)
+        if value < 1:
+            raise ValueError(f"--{name}: must be a positive integer, got {value}")
+    heatmap = sw.check_heatmap(sweep, args.heatmap) if args.heatmap else None
+    stored = sw.load_summary(sweep.results_dir)
+    if heatmap is not None and sw.matches(sweep, stored, args.engine):
+        assert stored is not None
+        sw.heatmap_from_samples(sweep.results_dir, heatmap, stored)
+        summary = stored
+    else:
+        summary = sw.run_sweep(
+            sweep,
+            progress=not args.no_progress,
+            heatmap=heatmap,
+            engine=args.engine,
+            chunk=args.chunk,
+            threads=args.threads,
+        )
+    if args.json:
+        print_json(summary)
+        return 0
+    _print_summary(summary, sweep.results_dir)
+    return 0
+
+
+def _print_summary(summary: dict, results: Path) -> None:
+    from swashlab.design.sweep import _fmt, _num, summary_rows
+
+    s, d, y = summary["sweep"], summary["design"], summary["yield"]
+    t = summary["timing"]
+    print(
+        f"sweep {s['name']} ({d['kind']}, {d['structure']}): {s['sampler']}, {s['samples']} "
+        f"samples + nominal, {t['seconds']:.1f} s ({t['us_per_sample']:.1f} µs/sample)"
+    )
+    if d.get("stale"):
+        print("warning: the study file changed since its result; re-run the study")
+    print(
+        f"stable {summary['stable_fraction']:.4%}, yield {y['fraction']:.4%} "
+        f"(constraints: {y['constraints_from']})"
+    )
+    print()
+    print(table(["metric", "nominal", "p5", "p50", "p95", "worst"], summary_rows(summary)))
+    if y["constraints"]:
+        print()
+        print(
+            table(
+                ["constraint", "min", "max", "satisfied by"],
+                [
+                    (
+                        c["constraint"],
+                        _fmt(c["min"]),
+                        _fmt(c["max"]),
+                        f"{c['fraction_satisfied']:.4%}",
+                    )
+                    for c in y["constraints"]
+                ],
+            )
+        )
+    print("\nworst cases (stable samples):")
+    for key, w in summary["worst_case"].items():
+        params = ", ".join(f"{k}={_fmt(v, 6)}" for k, v in w["parameters"].items())
+        print(f"  {key}: {_fmt(_num(w['value']), 6)} at sample {w['sample']} ({params})")
+    print(f"\nresults: {results}")
+    for name in (summary["files"]["samples"], "summary.md", *summary["files"]["plots"].values()):
+        print(f"  {name}")
