@@ -33,7 +33,6 @@ import os
 import re
 import tempfile
 import time
-import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,7 +48,7 @@ from .controller import ControllerParameters, ControllerStructure, controller_pa
 from .evaluation import Design, Evaluation, evaluate
 from .optimize_ipopt import BandwidthProblem, IpoptResult, solve_bandwidth
 from .records import to_jsonable
-from .study import METRICS, Study, StudyError
+from .study import METRICS, Study, StudyError, read_toml
 from .study_run import RESULT_FILE, _Context, _ipopt_problem, _provenance, _screened_starts
 from .study_run import exact_metric as _exact_metric
 
@@ -293,24 +292,7 @@ def _check(study: Study, schedule: Schedule, source: str) -> None:
 def load_schedule(path: str | Path) -> ScheduledStudy:
     """Read and validate a scheduled study file; every problem is one :class:`StudyError`."""
     label, file = str(path), Path(path)
-    try:
-        raw = file.read_bytes()
-    except FileNotFoundError:
-        raise StudyError(label, "", "no such study file") from None
-    except IsADirectoryError:
-        raise StudyError(label, "", "is a directory, not a study file") from None
-    except OSError as exc:
-        raise StudyError(label, "", f"cannot read ({exc.strerror})") from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise StudyError(label, "", f"not UTF-8 text (byte {exc.start})") from None
-    except tomllib.TOMLDecodeError as exc:
-        message = str(exc)
-        match = re.search(r" \(at line (\d+), column (\d+)\)$", message)
-        line = match[1] if match else "end"
-        detail = message[: match.start()] if match else message
-        raise StudyError(label, f"line {line}", f"invalid TOML ({detail})") from None
+    data, raw = read_toml(path, "study")
     scheduled = ScheduledStudy.from_dict(data, source=label, base_dir=file.parent)
     scheduled.study._file_hash = hashlib.sha256(raw).hexdigest()
     return scheduled

@@ -830,16 +830,19 @@ class Study(_Table):
     resolve_limit = staticmethod(resolve_limit)
 
 
-def load_study(path: str | Path) -> Study:
-    """Read and validate a study file; every problem is one :class:`StudyError` line."""
+def read_toml(path: str | Path, what: str = "study") -> tuple[dict, bytes]:
+    """(data, raw bytes) of a TOML file; every problem is one :class:`StudyError` line.
+
+    Shared by study, sweep and schedule files; ``what`` names the kind of file in messages.
+    """
     label = str(path)
     file = Path(path)
     try:
         raw = file.read_bytes()
     except FileNotFoundError:
-        raise StudyError(label, "", "no such study file") from None
+        raise StudyError(label, "", f"no such {what} file") from None
     except IsADirectoryError:
-        raise StudyError(label, "", "is a directory, not a study file") from None
+        raise StudyError(label, "", f"is a directory, not a {what} file") from None
     except OSError as exc:
         raise StudyError(label, "", f"cannot read ({exc.strerror})") from None
     try:
@@ -847,7 +850,7 @@ def load_study(path: str | Path) -> Study:
     except UnicodeDecodeError as exc:
         raise StudyError(label, "", f"not UTF-8 text (byte {exc.start})") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text), raw
     except tomllib.TOMLDecodeError as exc:
         message = str(exc)
         match = re.search(r" \(at line (\d+), column (\d+)\)$", message)
@@ -858,6 +861,13 @@ def load_study(path: str | Path) -> Study:
             detail = message.replace(" (at end of document)", " at end of file")
         problem = f"invalid TOML ({detail[:1].lower()}{detail[1:]})"
         raise StudyError(label, f"line {line}", problem) from None
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file; every problem is one :class:`StudyError` line."""
+    label = str(path)
+    file = Path(path)
+    data, raw = read_toml(path, "study")
     study = Study.from_dict(data, source=label, base_dir=file.parent)
     study._file_hash = hashlib.sha256(raw).hexdigest()
     return study

@@ -44,7 +44,6 @@ import re
 import tempfile
 import threading
 import time
-import tomllib
 import types
 import typing
 import warnings
@@ -88,6 +87,7 @@ from .study import (
     _short,
     _unknown,
     load_study,
+    read_toml,
 )
 
 __all__ = [
@@ -624,28 +624,7 @@ def load_sweep(path: str | Path) -> Sweep:
     """Read and validate a sweep file; every problem is one :class:`StudyError` line."""
     label = str(path)
     file = Path(path)
-    try:
-        raw = file.read_bytes()
-    except FileNotFoundError:
-        raise StudyError(label, "", "no such sweep file") from None
-    except IsADirectoryError:
-        raise StudyError(label, "", "is a directory, not a sweep file") from None
-    except OSError as exc:
-        raise StudyError(label, "", f"cannot read ({exc.strerror})") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise StudyError(label, "", f"not UTF-8 text (byte {exc.start})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        message = str(exc)
-        match = re.search(r" \(at line (\d+), column (\d+)\)$", message)
-        if match:
-            line, detail = match[1], f"{message[: match.start()]}, column {match[2]}"
-        else:
-            line, detail = str(max(1, text.count("\n"))), message
-        raise StudyError(label, f"line {line}", f"invalid TOML ({detail})") from None
+    data, raw = read_toml(path, "sweep")
     return Sweep.from_dict(
         data, source=label, base_dir=file.parent, file_hash=hashlib.sha256(raw).hexdigest()
     )
