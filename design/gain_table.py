@@ -401,6 +401,17 @@ def _design_at(table: Mapping[str, Any], value: float | None, values: Sequence[f
     )
 
 
+def row_design(table: Mapping[str, Any], index: int) -> Design:
+    """The design of row ``index`` of a loaded table (see :func:`load_table`)."""
+    rows = table["rows"]
+    if not -len(rows) <= index < len(rows):
+        raise ValueError(f"row {index}: the table has {len(rows)} rows")
+    row = rows[index]
+    schedule = table["schedule"]
+    value = row[schedule["variable"]] if schedule is not None else None
+    return _design_at(table, value, [row[v["column"]] for v in table["variables"]])
+
+
 def _context_at(table: Mapping[str, Any], value: float | None) -> _Context:
     """The study's constraints resolved at one operating point (hardware limits included)."""
     schedule = table["schedule"]

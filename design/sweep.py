@@ -229,9 +229,11 @@ def _canonical(name: str) -> str:
 
 
 class DesignTable(_Table):
-    """``[design]``: a study file (its result's best design) or an inline design."""
+    """``[design]``: a study file (its result's best design), a gain-table row, or inline."""
 
     study: str | None = None
+    table: str | None = None
+    row: Annotated[int, Field(ge=0)] = 0
     kind: Literal["2mass", "3mass"] | None = None
     values: dict[str, FiniteFloat] = Field(default_factory=dict)
     structure: Structure | None = None
@@ -252,12 +254,22 @@ class DesignTable(_Table):
 
     @model_validator(mode="after")
     def _one(self) -> DesignTable:
-        if self.study is None and self.kind is None:
+        given = [k for k in ("study", "table", "kind") if getattr(self, k) is not None]
+        if not given:
             raise _Issue(
                 (),
-                "missing; give study = 'FILE' (its result's best design) or kind = "
-                "'2mass'/'3mass' with values and structure",
+                "missing; give study = 'FILE' (its result's best design), table = 'FILE' with "
+                "row = N (a gain-table row), or kind = '2mass'/'3mass' with values and structure",
             )
+        if len(given) > 1:
+            raise _Issue(
+                (given[1],), f"give one of study, table or kind, not {' and '.join(given)}"
+            )
+        if self.table is not None:
+            for key in ("values", "structure"):
+                if getattr(self, key):
+                    raise _Issue((key,), "only with kind (the table row fixes the design)")
+            return self
         if self.study is not None:
             if self.kind is not None:
                 raise _Issue(("kind",), "give study or kind, not both")
@@ -478,6 +490,30 @@ def _resolve_design(
     """The design, where it came from, and its study's constraints (None for inline)."""
     from .study_run import design_from_dict, load_result
 
+    if table.table is not None:
+        from .gain_table import load_table, row_design
+
+        path = base / table.table
+        try:
+            loaded = load_table(path)
+            design = row_design(loaded, table.row)
+        except (OSError, ValueError) as exc:
+            raise StudyError(
+                source,
+                "design.table" if not str(exc).startswith("row") else "design.row",
+                str(exc).splitlines()[0],
+            ) from None
+        origin = {
+            "from": "gain table",
+            "table_file": str(path),
+            "row": table.row,
+            "table_provenance": loaded.get("provenance"),
+        }
+        return (
+            design,
+            origin,
+            tuple(Constraint.model_validate(c) for c in loaded["study"].get("constraints", [])),
+        )
     if table.study is not None:
         path = base / table.study
         if not path.is_file():

@@ -424,3 +424,39 @@ def test_compiled_matrices_match_the_interpreter(swept):
     a, b = compiled.matrices(values), interpreted.matrices(values)
     for key in a:
         np.testing.assert_allclose(a[key], b[key], rtol=1e-13, atol=1e-300, err_msg=key)
+
+
+def test_design_from_a_gain_table_row(tmp_path):
+    # A sweep can start from a gain-table row: the nominal sample reproduces that row's design.
+    from swashlab.design.gain_table import row_design, table_from_result, write_table
+    from swashlab.design.study import Study
+    from swashlab.design.study_run import run_study
+
+    study = Study.from_dict(
+        {
+            "study": {"name": "one-row", "seed": 0, "results": str(tmp_path / "study")},
+            "model": {"kind": "2mass"},
+            "structure": {"sca": "P"},
+            "controller": {"sca_kp": 0.7},
+            "optimizer": {"method": "none"},
+            "constraints": [{"metric": "stable"}],
+        }
+    )
+    table = table_from_result(run_study(study))
+    path = write_table(tmp_path / "table.json", table, "json")
+    sweep_file = tmp_path / "sweep.toml"
+    sweep_file.write_text(
+        '[sweep]\nname = "row"\nseed = 2\nsamples = 64\nsampler = "sobol"\n'
+        f'results = "{tmp_path / "out"}"\n\n[design]\ntable = "{path}"\nrow = 0\n\n'
+        '[ranges]\nrotor_mass = "±20%"\n'
+    )
+    sweep = load_sweep(sweep_file)
+    summary = run_sweep(sweep, progress=False)
+    expected = evaluate(row_design(table, 0)).channels["x_R"].bandwidth_hz
+    assert summary["nominal"]["x_R.bandwidth_hz"] == pytest.approx(expected, rel=1e-9)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(sweep_file.read_text().replace("row = 0", "row = 5"))
+    from swashlab.design.study import StudyError
+
+    with pytest.raises(StudyError, match=r"design\.row"):
+        run_sweep(load_sweep(bad), progress=False)
