@@ -225,7 +225,7 @@ class BatchEvaluator:
                     g = g * L_PER_MIN
                 result[f"sine.{key}"] = np.where(ok, g, np.nan)
         if margins:
-            result["phase_margin_deg"] = np.where(stable, self._phase_margin(p, modal), np.nan)
+            result["phase_margin_deg"] = self._phase_margin(p, modal, stable)
         return result
 
     @staticmethod
@@ -233,10 +233,11 @@ class BatchEvaluator:
         """Phase at f_hz re the DC sign [deg], continuous from DC (unwrapped on a log grid)."""
         n = b.shape[0]
         grid = np.tile(2 * np.pi * np.logspace(-3, math.log10(f_hz), 80), (n, 1))
-        g = modal.response(b, c, d, grid) / np.sign(dc)[:, None]
+        sign = np.where(np.isfinite(dc) & (dc != 0), np.sign(dc), 1.0)  # nan rows are masked
+        g = modal.response(b, c, d, grid) * sign[:, None]
         return np.degrees(np.unwrap(np.angle(g), axis=1)[:, -1])
 
-    def _phase_margin(self, p: np.ndarray, closed: _Modal) -> np.ndarray:
+    def _phase_margin(self, p: np.ndarray, closed: _Modal, stable: np.ndarray) -> np.ndarray:
         """Smallest phase margin over the gain crossovers of L = −x_v_cmd/x_v_break [deg].
 
         Closing the break gives the closed loop A (no feedthrough from x_v_break to x_v_cmd),
@@ -261,11 +262,13 @@ class BatchEvaluator:
             rtol=1e-12,
             atol=1e-12 * np.abs(a_b).max(),
         )
-        fast = ~closed.direct if identity else np.zeros(n, dtype=bool)
-        exact = list(np.flatnonzero(~fast))
+        fast = (~closed.direct if identity else np.zeros(n, dtype=bool)) & stable
+        exact = list(np.flatnonzero(~fast & stable))  # unstable samples have no margin: nan
         if fast.any():
             idx = np.flatnonzero(fast)
-            r = closed.residues(b_brk[idx], c_cmd[idx])
+            r = np.einsum("ij,ijk->ik", c_cmd[idx], closed.v[idx]) * np.einsum(
+                "ijk,ik->ij", closed.w[idx], b_brk[idx]
+            )
             value, failed = _margins_from_t(closed.lam[idx], r, np.zeros(idx.size))
             margins[idx] = value
             exact += list(idx[failed])

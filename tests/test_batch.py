@@ -73,6 +73,15 @@ def test_unstable_samples_are_nan_and_do_not_spoil_the_batch():
     assert np.isfinite(out["x_R.bandwidth_hz"][[0, 2]]).all()
 
 
+def test_marginal_samples_are_unstable_with_no_margin():
+    # A PI block with K_I = 0 leaves an integrator at 0: not asymptotically stable, so every
+    # metric is nan (this once sent the certified margin search into an endless refinement).
+    batch = BatchEvaluator("3mass", ControllerStructure(sca="PI"), P, Q, ("sca_kp",))
+    out = batch.evaluate(np.array([[0.5], [1.0]]))
+    assert not out["stable"].any()
+    assert np.isnan(out["phase_margin_deg"]).all() and np.isnan(out["x_R.phase_deg"]).all()
+
+
 def test_bad_values_are_rejected():
     batch = BatchEvaluator("2mass", ControllerStructure(), P, Q, ("layshaft_ratio",))
     with pytest.raises(ValueError, match="columns"):
