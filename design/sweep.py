@@ -73,6 +73,7 @@ from .controller import (
     controller_parameter_info,
 )
 from .evaluation import Design
+from .records import save_figure_atomic, write_text_atomic
 from .study import (
     _NEEDS,
     HARDWARE_LIMITS,
@@ -1770,14 +1771,7 @@ def load_summary(out_dir: Path) -> dict[str, Any] | None:
 
 
 def _write_text_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    write_text_atomic(path, text)
 
 
 def _fmt(value: Any, digits: int = 4) -> str:
@@ -1893,17 +1887,7 @@ def _pyplot():
 
 
 def _save(fig, path: Path) -> Path:
-    plt = _pyplot()
-    fd, tmp = tempfile.mkstemp(suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    return save_figure_atomic(fig, path)
 
 
 def _bounds_of(summary: Mapping[str, Any], key: str) -> list[float]:
