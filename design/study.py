@@ -344,6 +344,22 @@ Limit = Annotated[float | str, PlainValidator(_limit)]
 PositiveInt = Annotated[int, Field(ge=1)]
 
 
+def check_name(value: str) -> str:
+    """A study or sweep name: it names the results folder."""
+    if not _NAME_RE.fullmatch(value):
+        raise ValueError(
+            f"must be letters, digits, '_' or '-' only (it names the results folder), got {value!r}"
+        )
+    return value
+
+
+def check_results(value: str | None) -> str | None:
+    """A results folder: a non-empty path, or None for results/<name>."""
+    if value is not None and not value.strip():
+        raise ValueError("must be a folder path; leave it out for results/<name>")
+    return value
+
+
 class StudyInfo(_Table):
     """``[study]``: what the experiment is called, why, its seed, and where results go."""
 
@@ -356,19 +372,12 @@ class StudyInfo(_Table):
     @field_validator("name")
     @classmethod
     def _name(cls, value: str) -> str:
-        if not _NAME_RE.fullmatch(value):
-            raise ValueError(
-                f"must be letters, digits, '_' or '-' only (it names the results folder), "
-                f"got {value!r}"
-            )
-        return value
+        return check_name(value)
 
     @field_validator("results")
     @classmethod
     def _results(cls, value: str | None) -> str | None:
-        if value is not None and not value.strip():
-            raise ValueError("must be a folder path; leave it out for results/<name>")
-        return value
+        return check_results(value)
 
     @field_validator("storage")
     @classmethod

@@ -87,6 +87,8 @@ from .study import (
     _parameter_message,
     _short,
     _unknown,
+    check_name,
+    check_results,
     load_study,
     read_toml,
 )
@@ -210,19 +212,12 @@ class SweepInfo(_Table):
     @field_validator("name")
     @classmethod
     def _name(cls, value: str) -> str:
-        if not _NAME_RE.fullmatch(value):
-            raise ValueError(
-                f"must be letters, digits, '_' or '-' only (it names the results folder), "
-                f"got {value!r}"
-            )
-        return value
+        return check_name(value)
 
     @field_validator("results")
     @classmethod
     def _results(cls, value: str | None) -> str | None:
-        if value is not None and not value.strip():
-            raise ValueError("must be a folder path; leave it out for results/<name>")
-        return value
+        return check_results(value)
 
 
 def _canonical(name: str) -> str:
