@@ -49,7 +49,14 @@ from .evaluation import Design, Evaluation, evaluate
 from .optimize_ipopt import BandwidthProblem, IpoptResult, solve_bandwidth
 from .records import to_jsonable
 from .study import METRICS, Study, StudyError, read_toml
-from .study_run import RESULT_FILE, _Context, _ipopt_problem, _provenance, _screened_starts
+from .study_run import (
+    RESULT_FILE,
+    _Context,
+    _ipopt_problem,
+    _provenance,
+    _screened_starts,
+    ipopt_start_record,
+)
 from .study_run import exact_metric as _exact_metric
 
 __all__ = [
@@ -559,20 +566,7 @@ def _problem_design(problem: BandwidthProblem, values: Sequence[float]) -> Desig
 
 
 def _starts_status(ctx: _Context, result: IpoptResult, kind: str) -> list[dict]:
-    return [
-        {
-            "kind": kind,
-            "start": dict(zip(ctx.variables, s.start, strict=True)),
-            "design": dict(zip(ctx.variables, s.design, strict=True)),
-            "status": s.status,
-            "success": s.success,
-            "iterations": s.iterations,
-            "seconds": s.seconds,
-            "bandwidth_hz": s.bandwidth_hz,
-            "reason": s.reason,
-        }
-        for s in result.starts
-    ]
+    return [{"kind": kind, **ipopt_start_record(ctx.variables, s)} for s in result.starts]
 
 
 def run_schedule(

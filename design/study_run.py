@@ -343,6 +343,20 @@ def _run_optuna(ctx: _Context, quick: bool, progress, evaluator=None) -> tuple[d
     return status, candidates
 
 
+def ipopt_start_record(variables, start) -> dict:
+    """One IPOPT start (an :class:`~.optimize_ipopt.IpoptStart`) as a record entry."""
+    return {
+        "start": dict(zip(variables, start.start, strict=True)),
+        "design": dict(zip(variables, start.design, strict=True)),
+        "status": start.status,
+        "success": start.success,
+        "iterations": start.iterations,
+        "seconds": start.seconds,
+        "bandwidth_hz": start.bandwidth_hz,
+        "reason": start.reason,
+    }
+
+
 SCREEN_SAMPLES = 4096
 
 
@@ -387,19 +401,7 @@ def _run_ipopt(ctx: _Context, quick: bool, starts: list, progress) -> tuple[dict
     status = {
         "method": "ipopt",
         "build_seconds": result.build_seconds,
-        "starts": [
-            {
-                "start": dict(zip(ctx.variables, s.start, strict=True)),
-                "design": dict(zip(ctx.variables, s.design, strict=True)),
-                "status": s.status,
-                "success": s.success,
-                "iterations": s.iterations,
-                "seconds": s.seconds,
-                "bandwidth_hz": s.bandwidth_hz,
-                "reason": s.reason,
-            }
-            for s in result.starts
-        ],
+        "starts": [ipopt_start_record(ctx.variables, s) for s in result.starts],
     }
     ok = sorted(
         (s for s in result.starts if s.evaluation is not None and s.evaluation.stable),

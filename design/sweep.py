@@ -224,6 +224,19 @@ def _canonical(name: str) -> str:
     return DESIGN_ALIASES.get(name, name)
 
 
+def _check_parameter_names(names, clash: str) -> None:
+    """Every name a known parameter (aliases allowed), none naming one twice."""
+    seen: dict[str, str] = {}
+    for name in names:
+        target = _canonical(name)
+        if target not in (*_PLANT, *_CONTROLLER):
+            choices = (*DESIGN_ALIASES, *_PLANT, *_CONTROLLER)
+            raise _Issue((name,), _unknown(name, choices, "parameter "))
+        if target in seen:
+            raise _Issue((name,), f"{name} and {seen[target]} " + clash.format(target=target))
+        seen[target] = name
+
+
 class DesignTable(_Table):
     """``[design]``: a study file (its result's best design), a gain-table row, or inline."""
 
@@ -237,15 +250,7 @@ class DesignTable(_Table):
     @field_validator("values")
     @classmethod
     def _values(cls, value: dict[str, float]) -> dict[str, float]:
-        seen: dict[str, str] = {}
-        for name in value:
-            target = _canonical(name)
-            if target not in (*_PLANT, *_CONTROLLER):
-                choices = (*DESIGN_ALIASES, *_PLANT, *_CONTROLLER)
-                raise _Issue((name,), _unknown(name, choices, "parameter "))
-            if target in seen:
-                raise _Issue((name,), f"{name} and {seen[target]} both set {target}")
-            seen[target] = name
+        _check_parameter_names(value, "both set {target}")
         return value
 
     @model_validator(mode="after")
@@ -290,15 +295,7 @@ class SweepFile(_Table):
     def _ranges(cls, value: dict[str, RangeSpec]) -> dict[str, RangeSpec]:
         if not value:
             raise ValueError("needs at least one parameter range")
-        seen: dict[str, str] = {}
-        for name in value:
-            target = _canonical(name)
-            if target not in (*_PLANT, *_CONTROLLER):
-                choices = (*DESIGN_ALIASES, *_PLANT, *_CONTROLLER)
-                raise _Issue((name,), _unknown(name, choices, "parameter "))
-            if target in seen:
-                raise _Issue((name,), f"{name} and {seen[target]} are the same parameter")
-            seen[target] = name
+        _check_parameter_names(value, "are the same parameter")
         return value
 
     def to_dict(self) -> dict[str, Any]:
