@@ -30,7 +30,7 @@ from swashlab.design.optimize_optuna import (
     run_optuna,
 )
 from swashlab.design.study import Study, load_study
-from swashlab.design.study_run import _Context, _ipopt_problem, run_study
+from swashlab.design.study_run import StudyContext, ipopt_problem, run_study
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 
@@ -42,8 +42,8 @@ def ipopt_warm_start(study_file: Path) -> tuple[float, float, float, np.ndarray]
         data["study"]["results"] = tmp
         study = Study.from_dict(data)
         record = run_study(study, quick=True)
-    ctx = _Context(study)
-    problem = _ipopt_problem(ctx)
+    ctx = StudyContext(study)
+    problem = ipopt_problem(ctx)
     optimum = np.array(list(record["best"]["variables"].values()))
     rng = np.random.default_rng(0)
     low, high = np.array(problem.low), np.array(problem.high)
@@ -57,8 +57,8 @@ def ipopt_warm_start(study_file: Path) -> tuple[float, float, float, np.ndarray]
 
 def baseline(study_file: Path, start: np.ndarray, target_hz: float) -> tuple[float, float, int]:
     """SLSQP + finite differences over python-control metrics, from ``start``."""
-    ctx = _Context(load_study(study_file))
-    problem = _ipopt_problem(ctx)
+    ctx = StudyContext(load_study(study_file))
+    problem = ipopt_problem(ctx)
     low, high = np.array(problem.low), np.array(problem.high)
     grid = 2 * np.pi * np.logspace(-1, 2, 400)
     calls = [0]
@@ -113,7 +113,7 @@ def baseline(study_file: Path, start: np.ndarray, target_hz: float) -> tuple[flo
 
 def optuna_rate(trials: int) -> float:
     study = load_study(STUDIES / "max-bandwidth.toml")
-    ctx = _Context(study)
+    ctx = StudyContext(study)
     evaluator = BatchEvaluator("2mass", ctx.structure, ctx.params, ctx.controller, ctx.variables)
     variables = [VariableSpec(v.parameter, v.low, v.high, v.log) for v in study.variables]
     constraints = [

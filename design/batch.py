@@ -29,6 +29,7 @@ from swashlab.models.plants import PlantKind
 from .architecture import controlled_linear_model
 from .batch_metrics import batch_frequency_metrics
 from .controller import ControllerParameters, ControllerStructure
+from .modal import direct_response, phase_margins_from_t
 
 __all__ = ["BatchEvaluator"]
 
@@ -63,14 +64,6 @@ def _patterns(function) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
     return patterns
 
 
-def _respond(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, w: np.ndarray):
-    """G(jw) per sample by direct solves: a (N,n,n), b (N,n), c (N,n), d (N,), w (N,) rad/s."""
-    n = a.shape[1]
-    m = 1j * w[:, None, None] * np.eye(n) - a
-    x = np.linalg.solve(m, b[:, :, None].astype(complex))[:, :, 0]
-    return np.einsum("ij,ij->i", c, x) + d
-
-
 MODAL_COND_MAX = 1e8
 
 
@@ -101,7 +94,7 @@ class _Modal:
         if np.any(self.direct):
             idx = np.flatnonzero(self.direct)
             for j in range(w2.shape[1]):
-                g[idx, j] = _respond(self.a[idx], b[idx], c[idx], d[idx], w2[idx, j])
+                g[idx, j] = direct_response(self.a[idx], b[idx], c[idx], d[idx], w2[idx, j])
         return g if w.ndim == 2 else g[:, 0]
 
 
@@ -214,19 +207,71 @@ class BatchEvaluator:
             result[f"{output}.phase_deg"] = np.where(stable, phase, np.nan)
         if usage:
             f_b = result[f"{self.rotor_output}.bandwidth_hz"]
-            ok = stable & np.isfinite(f_b)
-            w = 2 * np.pi * np.where(ok, f_b, 1.0)
-            for signal, key in USAGE.items():
-                if signal not in out_names:
-                    continue
-                o = out_names.index(signal)
-                g = np.abs(modal.response(b[:, :, i_x], c[:, o, :], d[:, o, i_x], w)) * amplitude
-                if signal == "Q_L":
-                    g = g * L_PER_MIN
-                result[f"sine.{key}"] = np.where(ok, g, np.nan)
+            result.update(self._usage(modal, b, c, d, stable & np.isfinite(f_b), f_b, amplitude))
         if margins:
             result["phase_margin_deg"] = self._phase_margin(p, modal, stable)
         return result
+
+    def usage(
+        self,
+        values: np.ndarray,
+        frequency_hz: np.ndarray,
+        *,
+        amplitude_m: float = 0.01,
+        chunk: int = 4096,
+    ) -> dict[str, np.ndarray]:
+        """``sine.<usage>`` of every row for a pilot sine at that row's ``frequency_hz``.
+
+        The robust design's reading of the usage limits: each plant sample must follow the
+        *guaranteed* (worst-case) bandwidth's sine, not a sine at its own, faster bandwidth.
+        Unstable rows and non-finite frequencies give nan.
+        """
+        values = np.atleast_2d(np.asarray(values, dtype=float))
+        frequency_hz = np.broadcast_to(np.asarray(frequency_hz, float), values.shape[:1])
+        parts = []
+        for i in range(0, values.shape[0], chunk):
+            a, b, c, d = self._matrices(self.model, self.parameter_matrix(values[i : i + chunk]))
+            modal = _Modal(a)
+            f = frequency_hz[i : i + chunk]
+            stable = np.max(modal.lam.real, axis=1) < 0
+            parts.append(self._usage(modal, b, c, d, stable & np.isfinite(f), f, amplitude_m))
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+    def _usage(self, modal, b, c, d, ok, f_hz, amplitude) -> dict[str, np.ndarray]:
+        out_names = [s.name for s in self.model.outputs]
+        i_x = [s.name for s in self.model.inputs].index("x_i")
+        w = 2 * np.pi * np.where(ok, f_hz, 1.0)
+        result = {}
+        for signal, key in USAGE.items():
+            if signal not in out_names:
+                continue
+            o = out_names.index(signal)
+            g = np.abs(modal.response(b[:, :, i_x], c[:, o, :], d[:, o, i_x], w)) * amplitude
+            if signal == "Q_L":
+                g = g * L_PER_MIN
+            result[f"sine.{key}"] = np.where(ok, g, np.nan)
+        return result
+
+    def phase_margin(self, values: np.ndarray, *, chunk: int = 4096) -> np.ndarray:
+        """``phase_margin_deg`` of every row of ``values`` alone, without the other metrics.
+
+        The numbers of :meth:`evaluate`: the smallest phase margin over the gain crossovers of
+        the loop broken at the valve [deg]; nan for unstable rows (the stability test of
+        :mod:`.metrics`). The sweep's fast engine falls back to it when its closed loop is not
+        the valve loop closed.
+        """
+        from . import metrics
+
+        values = np.atleast_2d(np.asarray(values, dtype=float))
+        parts = []
+        for i in range(0, values.shape[0], chunk):
+            p = self.parameter_matrix(values[i : i + chunk])
+            a, *_ = self._matrices(self.model, p)
+            modal = _Modal(a)
+            lam = modal.lam
+            stable = lam.real.max(axis=1) < -metrics.STABILITY_RTOL * np.abs(lam).max(axis=1)
+            parts.append(self._phase_margin(p, modal, stable))
+        return np.concatenate(parts)
 
     @staticmethod
     def _phase_from_dc(modal, b, c, d, dc, f_hz) -> np.ndarray:
@@ -243,12 +288,11 @@ class BatchEvaluator:
         Closing the break gives the closed loop A (no feedthrough from x_v_break to x_v_cmd),
         so with T = c_cmd (sI − A)⁻¹ b_brk, L = −T/(1 + T) and |L| = 1 exactly where
         Re T(jω) = −1/2: a real rational function of ω² with the closed loop's poles, whose
-        crossings are all bracketed with certified bounds (the sweep's algorithm) — no grid can
+        crossings are all bracketed with certified bounds (:mod:`.modal`) — no grid can
         miss a pair of crossovers. Samples the certified path cannot settle are computed
         exactly with :func:`swashlab.design.metrics.loop_margins`.
         """
         from . import metrics
-        from .sweep import _margins_from_t
 
         a_b, b_b, c_b, d_b = self._matrices(self.broken, p)
         o = [s.name for s in self.broken.outputs].index("x_v_cmd")
@@ -269,7 +313,7 @@ class BatchEvaluator:
             r = np.einsum("ij,ijk->ik", c_cmd[idx], closed.v[idx]) * np.einsum(
                 "ijk,ik->ij", closed.w[idx], b_brk[idx]
             )
-            value, failed = _margins_from_t(closed.lam[idx], r, np.zeros(idx.size))
+            value, failed = phase_margins_from_t(closed.lam[idx], r, np.zeros(idx.size))
             margins[idx] = value
             exact += list(idx[failed])
         for k in exact:

@@ -51,13 +51,13 @@ from .records import to_jsonable
 from .study import METRICS, Study, StudyError, read_toml
 from .study_run import (
     RESULT_FILE,
-    _Context,
-    _ipopt_problem,
-    _provenance,
-    _screened_starts,
+    StudyContext,
+    exact_metric,
+    ipopt_problem,
     ipopt_start_record,
+    provenance,
+    screened_starts,
 )
-from .study_run import exact_metric as _exact_metric
 
 __all__ = [
     "EXPORT_FORMATS",
@@ -419,11 +419,11 @@ def row_design(table: Mapping[str, Any], index: int) -> Design:
     return _design_at(table, value, [row[v["column"]] for v in table["variables"]])
 
 
-def _context_at(table: Mapping[str, Any], value: float | None) -> _Context:
+def _context_at(table: Mapping[str, Any], value: float | None) -> StudyContext:
     """The study's constraints resolved at one operating point (hardware limits included)."""
     schedule = table["schedule"]
     variable = schedule["variable"] if schedule is not None else None
-    return _Context(_point_study(table["study"], variable, value, "<table>"))
+    return StudyContext(_point_study(table["study"], variable, value, "<table>"))
 
 
 def _margin(ev: Evaluation, check: Mapping[str, Any]) -> float:
@@ -457,7 +457,7 @@ def _row(
         row[spec["column"]] = float(v)
     row["stable"] = bool(ev.stable)
     for m in table["metrics"]:
-        row[m["column"]] = float(_exact_metric(ev, m["metric"], m["output"]))
+        row[m["column"]] = float(exact_metric(ev, m["metric"], m["output"]))
     for spec, check in zip(table["constraints"], checks, strict=True):
         row[spec["column"]] = float(_margin(ev, check))
     row["feasible"] = bool(feasible)
@@ -494,7 +494,7 @@ class _Point:
 
 def _end_points(
     table: Mapping[str, Any],
-    ctx: _Context,
+    ctx: StudyContext,
     problem: BandwidthProblem,
     value: float,
     result: IpoptResult,
@@ -512,7 +512,7 @@ def _end_points(
         if ev is None or design != _problem_design(problem, start.design):
             ev = evaluate(design)
         feasible, checks = ctx.check(ev)
-        objective = _exact_metric(ev, "bandwidth_hz", problem.output)
+        objective = exact_metric(ev, "bandwidth_hz", problem.output)
         points.append(
             _Point(
                 offset + i,
@@ -565,7 +565,7 @@ def _problem_design(problem: BandwidthProblem, values: Sequence[float]) -> Desig
     )
 
 
-def _starts_status(ctx: _Context, result: IpoptResult, kind: str) -> list[dict]:
+def _starts_status(ctx: StudyContext, result: IpoptResult, kind: str) -> list[dict]:
     return [{"kind": kind, **ipopt_start_record(ctx.variables, s)} for s in result.starts]
 
 
@@ -587,7 +587,7 @@ def run_schedule(
     scheduled = file if isinstance(file, ScheduledStudy) else load_schedule(file)
     study, schedule = scheduled.study, scheduled.schedule
     started = time.perf_counter()
-    base = _Context(study)
+    base = StudyContext(study)
     table = _layout(study, schedule.to_dict(), base.params.as_dict(), base.controller.as_dict())
     budget = study.optimizer.start_budget(quick)
     solve = {
@@ -597,15 +597,15 @@ def run_schedule(
     }
     rows, status, previous = [], [], None
     for i, value in enumerate(schedule.values):
-        ctx = _Context(scheduled.point(value))
-        problem = _ipopt_problem(ctx)
+        ctx = StudyContext(scheduled.point(value))
+        problem = ipopt_problem(ctx)
         kind = "screened" if previous is None else "warm"
-        starts = _screened_starts(ctx, budget) if previous is None else [previous]
+        starts = screened_starts(ctx, budget) if previous is None else [previous]
         result = solve_bandwidth(problem, starts=starts, warm_start=previous is not None, **solve)
         points = _end_points(table, ctx, problem, value, result)
         tried = _starts_status(ctx, result, kind)
         if previous is not None and not (points[0].success and points[0].feasible):
-            retry = solve_bandwidth(problem, starts=_screened_starts(ctx, budget), **solve)
+            retry = solve_bandwidth(problem, starts=screened_starts(ctx, budget), **solve)
             points += _end_points(table, ctx, problem, value, retry, offset=len(points))
             tried += _starts_status(ctx, retry, "screened (after the warm start)")
         point = _choose(table, points, previous)
@@ -617,8 +617,8 @@ def run_schedule(
         previous = list(point.values)
         if progress is not None:
             progress(i + 1, len(schedule.values), row)
-    provenance = _provenance(study, quick)
-    provenance.update(
+    origin = provenance(study, quick)
+    origin.update(
         {
             "source": "gain schedule",
             "optimizer": "ipopt",
@@ -628,7 +628,7 @@ def run_schedule(
             "all_feasible": all(r["feasible"] for r in rows),
         }
     )
-    record = _record(table, provenance, rows)
+    record = _record(table, origin, rows)
     record["optimizer_status"] = status
     record["seconds"] = time.perf_counter() - started
     if write:
@@ -650,13 +650,13 @@ def table_from_result(record: Mapping[str, Any], source: str = "<result>") -> di
     table = _layout(study, None, record["parameters"], record["controller"])
     values = [float(best["variables"][v.parameter]) for v in study.variables]
     ev = evaluate(_design_at(table, None, values))
-    feasible, checks = _Context(study).check(ev)
+    feasible, checks = StudyContext(study).check(ev)
     status = best.get("source", "")
     for start in record.get("optimizer_status", {}).get("ipopt", {}).get("starts", []):
         if [float(start["design"][v.parameter]) for v in study.variables] == values:
             status = start["status"]
             break
-    provenance = {
+    origin = {
         **record["provenance"],
         "source": "study result",
         "result_file": source,
@@ -664,7 +664,7 @@ def table_from_result(record: Mapping[str, Any], source: str = "<result>") -> di
         "optimizer_status": [status],
         "all_feasible": feasible,
     }
-    return _record(table, provenance, [_row(table, None, values, ev, checks, feasible, status)])
+    return _record(table, origin, [_row(table, None, values, ev, checks, feasible, status)])
 
 
 # --------------------------------------------------------------------------------------------
@@ -957,7 +957,7 @@ def reevaluate(table: Mapping[str, Any]) -> dict:
         ev, feasible, _ = _evaluate_row(table, value, values)
         worst, column = 0.0 if ev.stable == row["stable"] else math.inf, "stable"
         for m in table["metrics"]:
-            diff = _relative(row[m["column"]], _exact_metric(ev, m["metric"], m["output"]))
+            diff = _relative(row[m["column"]], exact_metric(ev, m["metric"], m["output"]))
             if diff > worst:
                 worst, column = diff, m["column"]
         report_rows.append(
@@ -1016,7 +1016,7 @@ def interpolate(table: Mapping[str, Any], at: float) -> dict:
         "max_real_pole": ev.max_real_pole,
         "feasible": feasible,
         "metrics": {
-            m["column"]: _exact_metric(ev, m["metric"], m["output"]) for m in table["metrics"]
+            m["column"]: exact_metric(ev, m["metric"], m["output"]) for m in table["metrics"]
         },
         "constraints": checks,
     }

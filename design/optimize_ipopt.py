@@ -108,8 +108,13 @@ class IpoptResult:
         return max(ok, key=lambda s: s.bandwidth_hz) if ok else None
 
 
-def _sample_constraints(sym: SymbolicDesign, problem: BandwidthProblem, w_b) -> tuple:
-    """The smooth constraints of one plant sample at its crossing frequency w_b [rad/s]."""
+def _sample_constraints(sym: SymbolicDesign, problem: BandwidthProblem, w_b, w_usage=None) -> tuple:
+    """The smooth constraints of one plant sample at its crossing frequency w_b [rad/s].
+
+    The usage limits are read at ``w_usage`` [rad/s] (default ``w_b``): the guaranteed
+    bandwidth in a multi-model problem.
+    """
+    w_usage = w_b if w_usage is None else w_usage
     out = problem.output
 
     def level(output, w):
@@ -145,7 +150,7 @@ def _sample_constraints(sym: SymbolicDesign, problem: BandwidthProblem, w_b) -> 
         ("x_p", problem.sine_travel_max_m, 1.0),
     ):
         if limit is not None:
-            g.append(sym.gain_sq(signal, w_b) * (amp * scale / limit) ** 2 - 1.0)
+            g.append(sym.gain_sq(signal, w_usage) * (amp * scale / limit) ** 2 - 1.0)
             lbg.append(-math.inf)
             ubg.append(0.0)
     return g, lbg, ubg
@@ -155,7 +160,8 @@ class _Formulation:
     """The NLP in x = [u (design in [0, 1]), t (worst bandwidth / F_REF), w_s per sample].
 
     With one sample (the nominal plant) w_1 = t; with several (multi-model, epigraph form)
-    every sample has its own crossing w_s ≥ t and all constraints hold for every sample.
+    every sample has its own crossing w_s ≥ t and all constraints hold for every sample, the
+    usage limits at t (``usage_at="guaranteed"``) or at each w_s (``"each_sample"``).
     """
 
     def __init__(
@@ -164,6 +170,7 @@ class _Formulation:
         samples: Sequence[PlantParameters] | None = None,
         max_iter: int = 200,
         warm_start: bool = False,
+        usage_at: str = "guaranteed",
     ) -> None:
         started = time.perf_counter()
         self.problem = problem
@@ -185,10 +192,13 @@ class _Formulation:
         g, lbg, ubg = [], [], []
         for i, sym in enumerate(self.syms):
             crossing = t if w is None else w[i]
-            w_sym = ca.MX.sym("w_s")
-            gi, lo_i, hi_i = _sample_constraints(sym, problem, 2 * np.pi * F_REF_HZ * w_sym)
-            g_fun = ca.Function(f"g{i}", [sym.z, w_sym], [ca.vertcat(*gi)])
-            g.append(g_fun(z, crossing))
+            w_sym, t_sym = ca.MX.sym("w_s"), ca.MX.sym("t")
+            usage_w = t_sym if usage_at == "guaranteed" else w_sym
+            gi, lo_i, hi_i = _sample_constraints(
+                sym, problem, 2 * np.pi * F_REF_HZ * w_sym, 2 * np.pi * F_REF_HZ * usage_w
+            )
+            g_fun = ca.Function(f"g{i}", [sym.z, w_sym, t_sym], [ca.vertcat(*gi)])
+            g.append(g_fun(z, crossing, t))
             lbg += lo_i
             ubg += hi_i
             if w is not None:
@@ -332,13 +342,15 @@ def solve_multi_model(
     start_bandwidths_hz: Sequence[float],
     *,
     max_iter: int = 200,
+    usage_at: str = "guaranteed",
 ) -> MultiModelResult:
     """Maximise the worst-case bandwidth over ``samples`` (epigraph form), from ``start``.
 
-    Every constraint of ``problem`` holds for every sample; the caller re-checks the result on
-    the full sample set (the exchange loop of :mod:`swashlab.design.robust`).
+    Every constraint of ``problem`` holds for every sample (the usage limits at the guaranteed
+    bandwidth, or at each sample's own with ``usage_at="each_sample"``); the caller re-checks
+    the result on the full sample set (the exchange loop of :mod:`swashlab.design.robust`).
     """
-    form = _Formulation(problem, samples, max_iter=max_iter)
+    form = _Formulation(problem, samples, max_iter=max_iter, usage_at=usage_at)
     lo, hi = form.lo, form.hi
     u0 = np.clip((np.asarray(start, float) - lo) / (hi - lo), 0.0, 1.0)
     started = time.perf_counter()

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +25,7 @@ from .batch import BatchEvaluator
 __all__ = [
     "ConstraintSpec",
     "ObjectiveSpec",
+    "PlanChanged",
     "VariableSpec",
     "constraint_matrix",
     "feasible_trials",
@@ -119,6 +120,31 @@ def _fail_stale_trials(study: optuna.Study) -> int:
     return len(stale)
 
 
+class PlanChanged(ValueError):
+    """The stored trials were made for another problem; ``changed`` names its parts."""
+
+    def __init__(self, changed: Sequence[str]) -> None:
+        self.changed = tuple(changed)
+        super().__init__(
+            f"the stored trials were made for a different problem ({', '.join(changed)} changed)"
+        )
+
+
+def _check_plan(storage, study_name: str, plan: dict[str, str]) -> None:
+    try:
+        study_id = storage.get_study_id_from_name(study_name)
+    except KeyError:
+        return
+    stored = storage.get_study_user_attrs(study_id).get("plan")
+    if stored is None:
+        if storage.get_all_trials(study_id, deepcopy=False):
+            raise PlanChanged(["unrecorded: made by an older swashlab"])
+        return
+    changed = [k for k in sorted({*stored, *plan}) if stored.get(k) != plan.get(k)]
+    if changed:
+        raise PlanChanged(changed)
+
+
 def run_optuna(
     evaluator: BatchEvaluator,
     variables: Sequence[VariableSpec],
@@ -132,9 +158,17 @@ def run_optuna(
     trials: int,
     batch_size: int,
     progress: Callable[[int, int, optuna.Study], None] | None = None,
+    plan: Mapping[str, str] | None = None,
 ) -> optuna.Study:
-    """Run (or resume) the Optuna study until ``trials`` trials are complete."""
+    """Run (or resume) the Optuna study until ``trials`` trials are complete.
+
+    ``plan`` fingerprints what the trials' values mean (a hash per part of the problem); a
+    stored study whose fingerprint differs raises :class:`PlanChanged` before any trial runs,
+    so a resumed run never mixes trials of two different problems.
+    """
     optuna.logging.set_verbosity(optuna.logging.WARNING)
+    if plan is not None:
+        _check_plan(storage, study_name, dict(plan))  # read-only: a refusal writes nothing
     study = optuna.create_study(
         study_name=study_name,
         storage=storage,
@@ -142,6 +176,8 @@ def run_optuna(
         directions=[o.direction for o in objectives],
         load_if_exists=True,
     )
+    if plan is not None and "plan" not in study.user_attrs:
+        study.set_user_attr("plan", dict(plan))
     _fail_stale_trials(study)
     distributions = {v.name: v.distribution() for v in variables}
     names = [v.name for v in variables]

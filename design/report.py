@@ -1275,6 +1275,7 @@ def _robust_section(doc: _Doc, records: Sequence[dict]) -> None:
                 [
                     label,
                     _fmt(entry["nominal_" + key]),
+                    _fmt(entry.get("nominal_usable_" + key)),
                     _fmt(entry["worst_" + key]),
                     _fmt(entry["worst_feasible_" + key])
                     if entry.get("worst_feasible_" + key) is not None
@@ -1287,6 +1288,7 @@ def _robust_section(doc: _Doc, records: Sequence[dict]) -> None:
             [
                 "design",
                 f"nominal {key}",
+                "nominal, 1 cm within the limits",
                 f"worst {key}",
                 "worst with every constraint",
                 "samples violating",
@@ -1294,23 +1296,53 @@ def _robust_section(doc: _Doc, records: Sequence[dict]) -> None:
             ],
             rows,
         )
-        if info.get("nominal_optimum"):
-            r_, n_ = info["robust_design"], info["nominal_optimum"]
-            if n_["samples_violating_constraints"] and not r_["samples_violating_constraints"]:
-                verdict = (
-                    "the robust design meets every constraint on every sample; the nominal "
-                    f"optimum violates a constraint on {n_['samples_violating_constraints']}"
-                    " of them, so it has no feasible worst case"
-                )
-            else:
-                verdict = (
-                    f"worst-case gain {_fmt(info.get('worst_case_gain'))} Hz over the "
-                    "nominal optimum"
-                )
-            doc.p(
-                f"Verdict: {verdict}. Robustness costs {_fmt(info.get('cost_at_nominal'))} Hz"
-                " of bandwidth at the nominal plant."
+        usage_at = info.get("usage_at", "each_sample")
+        doc.p(
+            "Usage limits (pump share, valve opening, stroke for the 1 cm pilot sine) read "
+            + (
+                "at the guaranteed (worst-case) bandwidth on every sample."
+                if usage_at == "guaranteed"
+                else "at each sample's own bandwidth."
             )
+            + " 'Nominal, 1 cm within the limits' is the highest frequency up to the nominal"
+            " bandwidth at which the 1 cm sine stays within them."
+        )
+        if info.get("nominal_optimum"):
+            doc.p(f"Verdict: {_robust_verdict(info, key)}.")
+
+
+def _robust_verdict(info: dict, key: str) -> str:
+    """One sentence comparing the robust design's worst case with the nominal optimum's."""
+    r_, n_ = info["robust_design"], info["nominal_optimum"]
+    gain = info.get("worst_case_gain")
+    feasible = not r_["samples_violating_constraints"]
+    parts = []
+    if gain is not None and gain > 0:
+        parts.append(
+            f"the robust design's worst {key} beats the nominal optimum's by {_fmt(gain)} Hz"
+        )
+    else:
+        parts.append(
+            f"the robust design's worst {key} is {_fmt(gain)} Hz from the nominal optimum's"
+            " (not better in the unconstrained worst case)"
+        )
+    if feasible:
+        parts.append("the robust design meets every constraint on every sample")
+    else:
+        parts.append(
+            f"the robust design still violates a constraint on "
+            f"{r_['samples_violating_constraints']} samples"
+        )
+    if n_["samples_violating_constraints"]:
+        parts.append(
+            f"the nominal optimum violates a constraint on "
+            f"{n_['samples_violating_constraints']} of {info['samples']}"
+        )
+    parts.append(
+        f"robustness costs {_fmt(info.get('cost_at_nominal'))} Hz of 1 cm bandwidth at the"
+        " nominal plant"
+    )
+    return "; ".join(parts)
 
 
 def _claims_section(doc: _Doc, records: Sequence[dict], reference: dict) -> dict[str, Any]:

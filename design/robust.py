@@ -10,6 +10,11 @@ hold for every sample. Two back-ends share the sample set:
 - IPOPT solves the epigraph form (max t s.t. bandwidth_s ≥ t and every constraint for every
   sample s) on an *active set* of samples, which an exchange loop grows with the samples the
   full set shows violated or worst, until the design holds on all of them.
+
+The usage limits (pump share, valve opening, stroke for a 1 cm pilot sine) are read, by default
+(``usage_at="guaranteed"``), at the *guaranteed* bandwidth t: every plant must follow the sine
+the design promises everywhere. ``usage_at="each_sample"`` reads them at each sample's own
+bandwidth instead, which also demands a light rotor follow 1 cm at its own, faster crossing.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import itertools
 import math
 import warnings
 from collections.abc import Sequence
+from typing import Literal
 
 import numpy as np
 from scipy.stats import qmc
@@ -28,7 +34,16 @@ from .batch import BatchEvaluator
 from .optimize_ipopt import BandwidthProblem, solve_multi_model
 from .optimize_optuna import ConstraintSpec, ObjectiveSpec
 
-__all__ = ["RobustEvaluator", "exchange_ipopt", "sample_set", "worst_case"]
+__all__ = [
+    "RobustEvaluator",
+    "UsageAt",
+    "exchange_ipopt",
+    "sample_set",
+    "usable_bandwidth",
+    "worst_case",
+]
+
+UsageAt = Literal["guaranteed", "each_sample"]
 
 EXCHANGE_ROUNDS = 8
 ACTIVE_START = 4  # nominal + the worst few samples of the start design
@@ -66,8 +81,10 @@ class RobustEvaluator:
         sample_values: np.ndarray,
         objectives: Sequence[ObjectiveSpec],
         constraints: Sequence[ConstraintSpec],
+        usage_at: UsageAt = "guaranteed",
     ) -> None:
         self.evaluator = evaluator
+        self.usage_at = usage_at
         self.n_design = n_design
         self.samples = sample_values
         self.larger_is_worse: dict[str, bool] = {}
@@ -81,8 +98,18 @@ class RobustEvaluator:
         values = np.atleast_2d(values)
         n, s = values.shape[0], self.samples.shape[0]
         rows = np.concatenate([np.repeat(values, s, axis=0), np.tile(self.samples, (n, 1))], axis=1)
-        out = self.evaluator.evaluate(rows)
-        return {k: v.reshape(n, s) for k, v in out.items()}
+        if self.usage_at == "each_sample":
+            out = self.evaluator.evaluate(rows)
+            return {k: v.reshape(n, s) for k, v in out.items()}
+        out = {k: v.reshape(n, s) for k, v in self.evaluator.evaluate(rows, usage=False).items()}
+        rotor = f"{self.evaluator.rotor_output}.bandwidth_hz"
+        bandwidth = np.where(out["stable"], out[rotor], np.nan)
+        with warnings.catch_warnings():  # a design unstable on every sample: nan is right
+            warnings.simplefilter("ignore", RuntimeWarning)
+            guaranteed = np.nanmin(bandwidth, axis=1)
+        usage = self.evaluator.usage(rows, np.repeat(guaranteed, s))
+        out.update({k: np.where(out["stable"], v.reshape(n, s), np.nan) for k, v in usage.items()})
+        return out
 
     def evaluate(self, values: np.ndarray) -> dict[str, np.ndarray]:
         full = self.per_sample(values)
@@ -112,6 +139,49 @@ def worst_case(robust: RobustEvaluator, design: Sequence[float], key: str) -> di
     }
 
 
+def usable_bandwidth(
+    robust: RobustEvaluator,
+    design: Sequence[float],
+    sample: int,
+    constraints: Sequence[ConstraintSpec],
+    *,
+    tolerance: float = 1e-6,
+    grid: int = 400,
+) -> float:
+    """The 1 cm (large-signal) bandwidth [Hz] of ``design`` on one sample.
+
+    The largest f up to the sample's −3 dB bandwidth such that the pilot sine at every
+    frequency up to f stays within the usage limits (pump share, valve opening, stroke): the
+    bandwidth itself when the limits hold there, as the nominal problem requires, and less when
+    a design promised only a lower (guaranteed) frequency. nan when the sample is unstable.
+    """
+    usage = [c for c in constraints if c.key.startswith("sine.")]
+    row = np.r_[np.asarray(design, float), robust.samples[sample]][None, :]
+    evaluator = robust.evaluator
+    out = evaluator.evaluate(row, usage=False, margins=False)
+    bandwidth = float(out[f"{evaluator.rotor_output}.bandwidth_hz"][0])
+    if not (out["stable"][0] and math.isfinite(bandwidth)) or not usage:
+        return bandwidth if out["stable"][0] else math.nan
+
+    def violated(f_hz: np.ndarray) -> np.ndarray:
+        values = evaluator.usage(np.repeat(row, f_hz.size, axis=0), f_hz)
+        worst = np.max([c.violation(values[c.key]) for c in usage], axis=0)
+        return worst > tolerance
+
+    f = np.geomspace(bandwidth * 1e-3, bandwidth, grid)
+    bad = violated(f)
+    if not bad.any():
+        return bandwidth
+    first = int(np.argmax(bad))
+    if first == 0:
+        return 0.0
+    lo, hi = f[first - 1], f[first]
+    for _ in range(50):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (lo, mid) if violated(np.array([mid]))[0] else (mid, hi)
+    return float(lo)
+
+
 def exchange_ipopt(
     problem: BandwidthProblem,
     robust: RobustEvaluator,
@@ -136,7 +206,12 @@ def exchange_ipopt(
     for _ in range(EXCHANGE_ROUNDS):
         guesses = np.nan_to_num(bandwidth[active], nan=1.0)
         result = solve_multi_model(
-            problem, [plant(i) for i in active], design, guesses, max_iter=max_iter
+            problem,
+            [plant(i) for i in active],
+            design,
+            guesses,
+            max_iter=max_iter,
+            usage_at=robust.usage_at,
         )
         candidate = np.array(result.design)
         full = robust.per_sample(candidate[None, :])

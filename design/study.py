@@ -51,6 +51,17 @@ from pydantic import (
 from swashlab.design.controller import DESIGN_ALIASES, ControllerParameters, ControllerStructure
 from swashlab.models.parameters import PlantParameters, thesis
 
+from .schema_errors import (
+    NEEDS_SCA,
+    PARAMETER_NEEDS,
+    FieldIssue,
+    dotted,
+    error_message,
+    parameter_message,
+    short,
+    unknown_choice,
+)
+
 __all__ = [
     "HARDWARE_LIMITS",
     "METHODS",
@@ -160,38 +171,6 @@ _URL_RE = re.compile(r"[A-Za-z][A-Za-z0-9+.-]*://.+")
 _PLANT_NAMES = PlantParameters.names()
 _CONTROLLER_NAMES = ControllerParameters.names()
 
-# Which structure block a controller value acts through: name -> (test, what to set).
-_SERVO = "a servo (structure.feedback_actuator = servo, stability_input, or an SCA)"
-_SCA = "an SCA (structure.sca, rotor_velocity_feedback or pressure_feedback)"
-_NEEDS: dict[str, tuple[Callable[[ControllerStructure], bool], str]] = {
-    "sca_kp": (lambda s: s.sca != "none", "structure.sca = P, PI or PID"),
-    "sca_ki": (lambda s: s.sca in ("PI", "PID"), "structure.sca = PI or PID"),
-    "sca_kd": (lambda s: s.sca == "PID", "structure.sca = PID"),
-    "derivative_filter_time": (lambda s: s.sca == "PID", "structure.sca = PID"),
-    "f2_f1": (
-        lambda s: s.feedback_actuator != "none",
-        "structure.feedback_actuator = servo or ideal",
-    ),
-    "rotor_velocity_gain": (
-        lambda s: s.rotor_velocity_feedback,
-        "structure.rotor_velocity_feedback = true",
-    ),
-    "pressure_feedback_gain": (lambda s: s.pressure_feedback, "structure.pressure_feedback = true"),
-    "pressure_filter_time": (lambda s: s.pressure_feedback, "structure.pressure_feedback = true"),
-    "prefilter_frequency_hz": (lambda s: s.prefilter, "structure.prefilter = true"),
-    "prefilter_damping": (lambda s: s.prefilter, "structure.prefilter = true"),
-    "sca_linkage_ratio": (lambda s: s.has_sca_actuator, _SCA),
-    "stability_linkage_ratio": (lambda s: s.stability_input, "structure.stability_input = true"),
-    "servo_natural_frequency": (
-        lambda s: s.feedback_actuator == "servo" or s.stability_input or s.has_sca_actuator,
-        _SERVO,
-    ),
-    "servo_damping_ratio": (
-        lambda s: s.feedback_actuator == "servo" or s.stability_input or s.has_sca_actuator,
-        _SERVO,
-    ),
-}
-
 
 def resolve_limit(value: float | str, params: PlantParameters) -> float:
     """A constraint bound as a number: floats pass, hardware-limit names read ``params``."""
@@ -215,41 +194,6 @@ class StudyError(ValueError):
         self.problem = " ".join(problem.split())
         where = f"{file}: {field}: " if field else f"{file}: "
         super().__init__(where + self.problem)
-
-
-class _Issue(ValueError):
-    """Raised inside validators: ``loc`` is appended to where pydantic reports the error."""
-
-    def __init__(self, loc: tuple[str | int, ...], message: str) -> None:
-        super().__init__(message)
-        self.loc = loc
-
-
-def _unknown(value: Any, choices: tuple[str, ...] | list[str], what: str = "") -> str:
-    """``unknown 'X'``: the choices when they are few, else the closest one if any."""
-    text = f"unknown {what}{value!r}"
-    close = difflib.get_close_matches(str(value), choices, n=1) if isinstance(value, str) else []
-    if close and len(choices) > 8:
-        return f"{text}; did you mean {close[0]!r}?"
-    return f"{text}; expected one of {', '.join(choices)}"
-
-
-def _parameter_message(exc: ValueError) -> tuple[str, str]:
-    """Split ``parameter NAME: problem`` (models' ValueErrors) into (NAME, problem)."""
-    match = re.fullmatch(r"parameter (\S+): (.*)", str(exc), flags=re.S)
-    return (match[1], match[2]) if match else ("", str(exc))
-
-
-def _dotted(loc: tuple[str | int, ...]) -> str:
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
-
-
-def _short(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _model_at(loc: tuple[str | int, ...]) -> type[BaseModel] | None:
@@ -280,43 +224,15 @@ def _keys(cls: type[BaseModel]) -> list[str]:
 
 
 def _human(error: Mapping[str, Any]) -> tuple[tuple[str | int, ...], str]:
-    """(loc, short message) of one pydantic error."""
-    loc, kind, value = tuple(error["loc"]), error["type"], error.get("input")
-    ctx = error.get("ctx") or {}
-    if kind == "value_error":
-        exc = ctx.get("error")
-        return (loc + exc.loc if isinstance(exc, _Issue) else loc), str(exc)
-    if kind == "missing":
-        table = _model_at(loc)
-        if table is not None and len(loc) == 1:
-            return loc, f"missing (the [{loc[-1]}] table is required)"
-        return loc, "missing"
+    """(loc, short message) of one pydantic error; names the study's tables and keys."""
+    loc, kind = tuple(error["loc"]), error["type"]
+    if kind == "missing" and len(loc) == 1 and _model_at(loc) is not None:
+        return loc, f"missing (the [{loc[-1]}] table is required)"
     if kind == "extra_forbidden":
         table = _model_at(loc[:-1])
-        keys = f"; expected one of {', '.join(_keys(table))}" if table else ""
-        return loc, f"unknown key{keys}"
-    if kind == "literal_error":
-        return loc, _unknown(value, re.findall(r"'([^']*)'", ctx.get("expected", "")))
-    simple = {
-        "int_type": "must be an integer",
-        "float_type": "must be a number",
-        "bool_type": "must be true or false",
-        "string_type": "must be a string",
-        "finite_number": "must be a finite number",
-        "model_type": "must be a table",
-        "dict_type": "must be a table",
-        "tuple_type": f"must be an array of tables ([[{loc[-1] if loc else ''}]])",
-        "list_type": "must be an array",
-    }
-    if kind in simple:
-        return loc, f"{simple[kind]}, got {_short(value)}"
-    if kind == "too_long":
-        return loc, f"at most {ctx['max_length']} entries, got {ctx['actual_length']}"
-    if kind in ("greater_than_equal", "greater_than"):
-        op, bound = (">=", ctx["ge"]) if kind == "greater_than_equal" else (">", ctx["gt"])
-        return loc, f"must be {op} {bound}, got {_short(value)}"
-    message = str(error["msg"])
-    return loc, message[:1].lower() + message[1:]
+        if table is not None:
+            return loc, f"unknown key; expected one of {', '.join(_keys(table))}"
+    return error_message(error)
 
 
 # --------------------------------------------------------------------------------------------
@@ -331,13 +247,13 @@ class _Table(BaseModel):
 def _limit(value: Any) -> float | str:
     if isinstance(value, str):
         if value not in HARDWARE_LIMITS:
-            raise ValueError(_unknown(value, list(HARDWARE_LIMITS), "hardware limit "))
+            raise ValueError(unknown_choice(value, list(HARDWARE_LIMITS), "hardware limit "))
         return value
     if isinstance(value, int | float) and not isinstance(value, bool):
         if not math.isfinite(value):
             raise ValueError(f"must be a finite number, got {value!r}")
         return float(value)
-    raise ValueError(f"must be a number or a hardware-limit name, got {_short(value)}")
+    raise ValueError(f"must be a number or a hardware-limit name, got {short(value)}")
 
 
 Limit = Annotated[float | str, PlainValidator(_limit)]
@@ -403,13 +319,13 @@ class PlantModel(_Table):
             if name not in _PLANT_NAMES:
                 hint = DESIGN_ALIASES.get(name)
                 if hint in _PLANT_NAMES:
-                    raise _Issue((name,), f"{name} is an alias; write {hint} here")
-                raise _Issue((name,), _unknown(name, _PLANT_NAMES, "plant parameter "))
+                    raise FieldIssue((name,), f"{name} is an alias; write {hint} here")
+                raise FieldIssue((name,), unknown_choice(name, _PLANT_NAMES, "plant parameter "))
         try:
             thesis(**value)
         except ValueError as exc:
-            name, problem = _parameter_message(exc)
-            raise _Issue((name,) if name in value else (), problem) from None
+            name, problem = parameter_message(exc)
+            raise FieldIssue((name,) if name in value else (), problem) from None
         return value
 
 
@@ -456,11 +372,11 @@ class Variable(_Table):
     @model_validator(mode="after")
     def _interval(self) -> Variable:
         if self.low >= self.high:
-            raise _Issue(("low",), f"must be below high ({self.low} >= {self.high})")
+            raise FieldIssue(("low",), f"must be below high ({self.low} >= {self.high})")
         if self.log and self.low <= 0:
-            raise _Issue(("low",), f"must be > 0 when log = true, got {self.low}")
+            raise FieldIssue(("low",), f"must be > 0 when log = true, got {self.low}")
         if self.start is not None and not self.low <= self.start <= self.high:
-            raise _Issue(
+            raise FieldIssue(
                 ("start",),
                 f"must lie within [low, high] = [{self.low}, {self.high}], got {self.start}",
             )
@@ -519,24 +435,24 @@ class Constraint(_Table):
     def _bounds(self) -> Constraint:
         info = METRICS[self.metric]
         if info.scope == "channel" and self.output is None:
-            raise _Issue(("output",), f"missing; {self.metric} needs x_p or x_R")
+            raise FieldIssue(("output",), f"missing; {self.metric} needs x_p or x_R")
         if info.scope != "channel" and self.output is not None:
-            raise _Issue(("output",), f"not used by {self.metric} (a {info.scope} metric)")
+            raise FieldIssue(("output",), f"not used by {self.metric} (a {info.scope} metric)")
         if self.metric == "stable":
             if self.min is not None or self.max is not None:
                 key = "min" if self.min is not None else "max"
-                raise _Issue((key,), "stable takes no bounds (it means 'must be stable')")
+                raise FieldIssue((key,), "stable takes no bounds (it means 'must be stable')")
             return self
         if self.min is None and self.max is None:
-            raise _Issue((), f"needs min and/or max to bound {self.metric}")
+            raise FieldIssue((), f"needs min and/or max to bound {self.metric}")
         if isinstance(self.max, str):
             unit = HARDWARE_LIMITS[self.max][0]
             if unit != info.unit:
-                raise _Issue(
+                raise FieldIssue(
                     ("max",), f"{self.max!r} is in {unit} but {self.metric} is in {info.unit}"
                 )
         elif self.min is not None and self.max is not None and self.min >= self.max:
-            raise _Issue(("min",), f"must be below max ({self.min} >= {self.max})")
+            raise FieldIssue(("min",), f"must be below max ({self.min} >= {self.max})")
         return self
 
     @property
@@ -581,6 +497,9 @@ class Robust(_Table):
     ranges: dict[str, float | list[float]]
     vertices: bool = True
     samples: Annotated[int, Field(ge=0)] = 16
+    usage_at: Literal["guaranteed", "each_sample"] = "guaranteed"
+    """Where the usage limits are read: at the guaranteed (worst-case) bandwidth on every
+    sample, or at each sample's own bandwidth."""
 
     @field_validator("ranges")
     @classmethod
@@ -590,18 +509,18 @@ class Robust(_Table):
         for name, spec in value.items():
             if isinstance(spec, list):
                 if len(spec) != 2 or not all(isinstance(v, int | float) for v in spec):
-                    raise _Issue((name,), "a range is [lo, hi] or a ±percentage number")
+                    raise FieldIssue((name,), "a range is [lo, hi] or a ±percentage number")
                 spec = tuple(float(v) for v in spec)
             if not all(math.isfinite(v) for v in (spec if isinstance(spec, tuple) else (spec,))):
-                raise _Issue((name,), f"must be finite, got {spec}")
+                raise FieldIssue((name,), f"must be finite, got {spec}")
             if name not in _PLANT_NAMES:
                 close = difflib.get_close_matches(name, _PLANT_NAMES, n=1)
                 hint = f"; did you mean {close[0]!r}?" if close else ""
-                raise _Issue((name,), f"unknown plant parameter {name!r}{hint}")
+                raise FieldIssue((name,), f"unknown plant parameter {name!r}{hint}")
             if isinstance(spec, tuple) and spec[0] >= spec[1]:
-                raise _Issue((name,), f"lo must be below hi ({spec[0]} >= {spec[1]})")
+                raise FieldIssue((name,), f"lo must be below hi ({spec[0]} >= {spec[1]})")
             if not isinstance(spec, tuple) and not 0 < spec < 100:
-                raise _Issue((name,), f"a ±percentage must lie in (0, 100), got {spec}")
+                raise FieldIssue((name,), f"a ±percentage must lie in (0, 100), got {spec}")
         return value
 
     def box(self, params: PlantParameters) -> dict[str, tuple[float, float]]:
@@ -652,13 +571,15 @@ class Study(_Table):
             if name not in _CONTROLLER_NAMES:
                 hint = DESIGN_ALIASES.get(name)
                 if hint in _CONTROLLER_NAMES:
-                    raise _Issue((name,), f"{name} is an alias; write {hint} here")
-                raise _Issue((name,), _unknown(name, _CONTROLLER_NAMES, "controller parameter "))
+                    raise FieldIssue((name,), f"{name} is an alias; write {hint} here")
+                raise FieldIssue(
+                    (name,), unknown_choice(name, _CONTROLLER_NAMES, "controller parameter ")
+                )
         try:
             ControllerParameters.default(**value)
         except ValueError as exc:
-            name, problem = _parameter_message(exc)
-            raise _Issue((name,) if name in value else (), problem) from None
+            name, problem = parameter_message(exc)
+            raise FieldIssue((name,) if name in value else (), problem) from None
         return value
 
     @model_validator(mode="after")
@@ -669,29 +590,29 @@ class Study(_Table):
         for i, var in enumerate(self.variables):
             where = ("variables", i, "name")
             if var.parameter in seen:
-                raise _Issue(where, f"{var.label} is already variables[{seen[var.parameter]}]")
+                raise FieldIssue(where, f"{var.label} is already variables[{seen[var.parameter]}]")
             seen[var.parameter] = i
             fixed = "model.parameters" if var.target == "plant" else "controller"
             if var.parameter in (
                 self.model.parameters if var.target == "plant" else self.controller
             ):
-                raise _Issue(
+                raise FieldIssue(
                     where, f"{var.label} is also set in [{fixed}]; fix it or vary it, not both"
                 )
-            need = _NEEDS.get(var.parameter)
+            need = PARAMETER_NEEDS.get(var.parameter)
             if need is not None and not need[0](structure):
-                raise _Issue(where, f"{var.label} needs {need[1]} (missing in [structure])")
+                raise FieldIssue(where, f"{var.label} needs {need[1]} (missing in [structure])")
             for bound in ("low", "high"):
                 self._check_value(var, getattr(var, bound), ("variables", i, bound))
         if method != "none" and not self.variables:
-            raise _Issue(
+            raise FieldIssue(
                 ("variables",), f"missing; optimizer.method = {method!r} needs [[variables]]"
             )
         count = len(self.objectives)
         if method != "none" and count == 0:
-            raise _Issue(("objectives",), f"missing; optimizer.method = {method!r} needs one")
+            raise FieldIssue(("objectives",), f"missing; optimizer.method = {method!r} needs one")
         if count > 1 and method not in MULTI_OBJECTIVE_METHODS:
-            raise _Issue(
+            raise FieldIssue(
                 ("objectives",),
                 f"{method} takes one objective, got {count} "
                 f"(multi-objective needs {' or '.join(MULTI_OBJECTIVE_METHODS)})",
@@ -699,30 +620,32 @@ class Study(_Table):
         labels = [o.label for o in self.objectives]
         for i, label in enumerate(labels):
             if label in labels[:i]:
-                raise _Issue(
+                raise FieldIssue(
                     ("objectives", i), f"{label} is already objectives[{labels.index(label)}]"
                 )
         params = self.plant_parameters()
         if self.robust is not None:
             if self.optimizer.method not in ("optuna-tpe", "optuna+ipopt"):
-                raise _Issue(("robust",), "needs optimizer.method optuna-tpe or optuna+ipopt")
+                raise FieldIssue(("robust",), "needs optimizer.method optuna-tpe or optuna+ipopt")
             for name, (lo, hi) in self.robust.box(params).items():
                 for end, value in (("lo", lo), ("hi", hi)):
                     try:
                         thesis(**{**self.model.parameters, name: value})
                     except ValueError as exc:
-                        raise _Issue(
+                        raise FieldIssue(
                             ("robust", "ranges", name),
                             f"{end} end {value:g} is not a valid value: "
-                            f"{_parameter_message(exc)[1]}",
+                            f"{parameter_message(exc)[1]}",
                         ) from None
         for i, con in enumerate(self.constraints):
             if con.metric == "sine_sca_travel_m" and not structure.has_sca_actuator:
-                raise _Issue(("constraints", i, "metric"), f"sine_sca_travel_m needs {_SCA}")
+                raise FieldIssue(
+                    ("constraints", i, "metric"), f"sine_sca_travel_m needs {NEEDS_SCA}"
+                )
             if isinstance(con.max, str) and con.min is not None:
                 limit = resolve_limit(con.max, params)
                 if con.min >= limit:
-                    raise _Issue(
+                    raise FieldIssue(
                         ("constraints", i, "min"),
                         f"must be below max = {con.max} ({con.min} >= {limit:g})",
                     )
@@ -736,9 +659,9 @@ class Study(_Table):
             else:
                 ControllerParameters.default(**{**self.controller, var.parameter: value})
         except ValueError as exc:
-            name, problem = _parameter_message(exc)
+            name, problem = parameter_message(exc)
             text = f"{name} {problem}" if name else problem
-            raise _Issue(where, text) from None
+            raise FieldIssue(where, text) from None
 
     # --- construction -----------------------------------------------------------------------
     @classmethod
@@ -750,12 +673,12 @@ class Study(_Table):
         ``base_dir`` anchors a relative ``results`` path (default: the current directory).
         """
         if not isinstance(data, Mapping):
-            raise StudyError(source, "", f"a study must be a table, got {_short(data)}")
+            raise StudyError(source, "", f"a study must be a table, got {short(data)}")
         try:
             study = cls.model_validate(dict(data))
         except ValidationError as exc:
             loc, message = _human(exc.errors()[0])
-            raise StudyError(source, _dotted(loc), message) from None
+            raise StudyError(source, dotted(loc), message) from None
         study._source = source
         study._base_dir = base_dir
         return study

@@ -38,6 +38,7 @@ from .optimize_ipopt import BandwidthProblem, solve_bandwidth
 from .optimize_optuna import (
     ConstraintSpec,
     ObjectiveSpec,
+    PlanChanged,
     VariableSpec,
     constraint_matrix,
     feasible_trials,
@@ -46,19 +47,36 @@ from .optimize_optuna import (
 )
 from .records import write_json_atomic
 from .strategies import evaluate_strategies, strategies
-from .study import Study, resolve_limit
+from .study import Study, StudyError, resolve_limit
 
 __all__ = [
+    "StudyContext",
     "batch_key",
     "design_dict",
     "design_from_dict",
     "exact_metric",
+    "ipopt_problem",
     "load_result",
+    "provenance",
     "run_study",
+    "screened_starts",
     "write_json_atomic",
 ]
 
 RESULT_FILE = "result.json"
+FORMULATION = "2"
+"""Bumped when a metric's or constraint's meaning changes (2: robust usage at the guaranteed
+bandwidth), so stored trials of the old meaning are never resumed."""
+PLAN_PARTS = (
+    "model",
+    "structure",
+    "controller",
+    "variables",
+    "objectives",
+    "constraints",
+    "robust",
+)
+"""The parts of a study file that define the problem (not the budget, seed or description)."""
 _BATCH_CHANNEL = {
     "bandwidth_hz": "bandwidth_hz",
     "upper_bandwidth_hz": "upper_bandwidth_hz",
@@ -142,8 +160,13 @@ def _within(value: float, low: float | None, high: float | None) -> bool:
     return high is None or value <= high + CONSTRAINT_RTOL * max(abs(high), 1e-12)
 
 
-class _Context:
-    """The study's fixed design and its constraints, resolved against the parameters."""
+class StudyContext:
+    """The study's fixed design and its constraints resolved against the parameters.
+
+    What a study run and a gain table (one context per operating point) build on: the plant
+    and controller parameters, the structure, the variables' names, and each constraint with
+    its bounds as numbers (hardware-limit names read from the parameters).
+    """
 
     def __init__(self, study: Study) -> None:
         self.study = study
@@ -186,9 +209,11 @@ class _Context:
             )
         return ok, rows
 
-    def record_design(self, values, source: str) -> dict:
+    def record_design(self, values, source: str, usage_frequency_hz: float | None = None) -> dict:
+        """The design's exact evaluation and constraint check; the usage limits are read at
+        ``usage_frequency_hz`` (default: the design's own rotor bandwidth)."""
         design = self.design(values)
-        ev = evaluate(design)
+        ev = evaluate(design, usage_frequency_hz=usage_frequency_hz)
         feasible, rows = self.check(ev)
         objectives = {o.label: exact_metric(ev, o.metric, o.output) for o in self.study.objectives}
         return {
@@ -202,7 +227,11 @@ class _Context:
         }
 
 
-def _provenance(study: Study, quick: bool) -> dict:
+def provenance(study: Study, quick: bool) -> dict:
+    """Where a record came from: library versions, the study file and its hash, seed, date.
+
+    Shared by study results and gain tables, so both carry the same reproducibility fields.
+    """
     versions = {}
     for package in ("swashlab", "casadi", "optuna", "numpy", "scipy", "control"):
         try:
@@ -217,12 +246,25 @@ def _provenance(study: Study, quick: bool) -> dict:
         "study_file": study.source,
         "study_file_sha256": study.file_hash,
         "seed": study.study.seed,
+        "plan": plan_fingerprint(study),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "quick": quick,
     }
 
 
-def _optuna_specs(ctx: _Context):
+def plan_fingerprint(study: Study) -> dict[str, str]:
+    """A short hash of each part of the problem, and the formulation's version."""
+    import hashlib
+
+    data = study.to_dict()
+    out = {"formulation": FORMULATION}
+    for part in PLAN_PARTS:
+        text = json.dumps(data.get(part), sort_keys=True, default=str)
+        out[part] = hashlib.sha256(text.encode()).hexdigest()[:16]
+    return out
+
+
+def _optuna_specs(ctx: StudyContext):
     variables = [VariableSpec(v.parameter, v.low, v.high, v.log) for v in ctx.study.variables]
     objectives = []
     for o in ctx.study.objectives:
@@ -244,7 +286,12 @@ def _optuna_specs(ctx: _Context):
     return variables, objectives, constraints
 
 
-def _ipopt_problem(ctx: _Context) -> BandwidthProblem:
+def ipopt_problem(ctx: StudyContext) -> BandwidthProblem:
+    """The study as IPOPT's bandwidth problem: maximise ``bandwidth_hz`` subject to the peak,
+    phase-margin and sine-usage constraints (others are only checked exactly afterwards).
+
+    Raises ValueError unless the single objective is to maximise ``bandwidth_hz``.
+    """
     (objective,) = ctx.study.objectives
     if objective.metric != "bandwidth_hz" or objective.direction != "maximize":
         raise ValueError("objectives: the IPOPT formulation maximises bandwidth_hz")
@@ -277,7 +324,7 @@ def _ipopt_problem(ctx: _Context) -> BandwidthProblem:
     )
 
 
-def _run_optuna(ctx: _Context, quick: bool, progress, evaluator=None) -> tuple[dict, list]:
+def _run_optuna(ctx: StudyContext, quick: bool, progress, evaluator=None) -> tuple[dict, list]:
     study = ctx.study
     variables, objectives, constraints = _optuna_specs(ctx)
     if evaluator is None:
@@ -288,19 +335,29 @@ def _run_optuna(ctx: _Context, quick: bool, progress, evaluator=None) -> tuple[d
     method = study.optimizer.method
     method = "optuna-tpe" if method == "optuna+ipopt" else method
     started = time.perf_counter()
-    optuna_study = run_optuna(
-        evaluator,
-        variables,
-        objectives,
-        constraints,
-        storage=storage,
-        study_name=study.study.name,
-        method=method,
-        seed=study.study.seed,
-        trials=study.optimizer.trial_budget(quick),
-        batch_size=study.optimizer.batch_size,
-        progress=progress,
-    )
+    try:
+        optuna_study = run_optuna(
+            evaluator,
+            variables,
+            objectives,
+            constraints,
+            storage=storage,
+            study_name=study.study.name,
+            method=method,
+            seed=study.study.seed,
+            trials=study.optimizer.trial_budget(quick),
+            batch_size=study.optimizer.batch_size,
+            progress=progress,
+            plan=plan_fingerprint(study),
+        )
+    except PlanChanged as exc:
+        where = study.study.storage or str(study.journal_path)
+        raise StudyError(
+            study.source,
+            "study.name",
+            f"{where} holds trials of a different problem ({', '.join(exc.changed)} changed);"
+            " remove it, or give the study another name",
+        ) from None
     seconds = time.perf_counter() - started
     trials = optuna_study.get_trials(deepcopy=False)
     complete = [t for t in trials if t.state.name == "COMPLETE"]
@@ -360,7 +417,7 @@ def ipopt_start_record(variables, start) -> dict:
 SCREEN_SAMPLES = 4096
 
 
-def _screened_starts(ctx: _Context, count: int) -> list:
+def screened_starts(ctx: StudyContext, count: int) -> list:
     """The best of a batched Sobol screen of the box: least violated, then best objective.
 
     The feasible set can be a thin sliver of the box (the thesis's structure under a 1 dB rotor
@@ -385,12 +442,12 @@ def _screened_starts(ctx: _Context, count: int) -> list:
     return [list(values[i]) for i in order[:count]]
 
 
-def _run_ipopt(ctx: _Context, quick: bool, starts: list, progress) -> tuple[dict, list]:
+def _run_ipopt(ctx: StudyContext, quick: bool, starts: list, progress) -> tuple[dict, list]:
     """IPOPT from half the given starts (Optuna's best) and the best screened points."""
-    problem = _ipopt_problem(ctx)
+    problem = ipopt_problem(ctx)
     n_starts = ctx.study.optimizer.start_budget(quick)
     given = starts[: (n_starts + 1) // 2]
-    given += _screened_starts(ctx, n_starts - len(given))
+    given += screened_starts(ctx, n_starts - len(given))
     result = solve_bandwidth(
         problem,
         starts=given,
@@ -412,14 +469,14 @@ def _run_ipopt(ctx: _Context, quick: bool, starts: list, progress) -> tuple[dict
     return status, [list(s.design) for s in ok]
 
 
-def _pick_best(ctx: _Context, candidates: list, source: str, limit: int = 8) -> dict | None:
+def _pick_best(ctx: StudyContext, candidates: list, source: str, limit: int = 8) -> dict | None:
     records = [ctx.record_design(c, source) for c in candidates[:limit]]
     if not records:
         return None
     return max(records, key=lambda r: _score(ctx, r))
 
 
-def _score(ctx: _Context, record: dict) -> tuple[bool, float]:
+def _score(ctx: StudyContext, record: dict) -> tuple[bool, float]:
     """Feasible first, then the first objective in its direction."""
     if not ctx.study.objectives:
         return (record["feasible"], 0.0)
@@ -429,7 +486,7 @@ def _score(ctx: _Context, record: dict) -> tuple[bool, float]:
     return (record["feasible"], sign * value if math.isfinite(value) else -math.inf)
 
 
-def _strategies_record(ctx: _Context, best: dict | None) -> list[dict]:
+def _strategies_record(ctx: StudyContext, best: dict | None) -> list[dict]:
     rows = []
     output = "x_p" if ctx.kind == "1mass" else "x_R"
     for s, ev in evaluate_strategies(strategies(ctx.kind, ctx.params)):
@@ -451,17 +508,25 @@ def _strategies_record(ctx: _Context, best: dict | None) -> list[dict]:
         }
         if best is not None and best["feasible"] and ev.stable:
             b = best["evaluation"]["channels"][output]
-            no_lower = b["bandwidth_hz"] >= row["bandwidth_hz"]
+            # a robust design promises its 1 cm bandwidth, not its small-signal one
+            bw = best.get("usable_bandwidth_hz", b["bandwidth_hz"])
+            no_lower = bw >= row["bandwidth_hz"]
             no_higher = b["peak_db"] <= row["peak_db"]
-            strictly = b["bandwidth_hz"] > row["bandwidth_hz"] or b["peak_db"] < row["peak_db"]
+            strictly = bw > row["bandwidth_hz"] or b["peak_db"] < row["peak_db"]
             row["dominated_by_best"] = bool(no_lower and no_higher and strictly)
         rows.append(row)
     return rows
 
 
-def _run_robust(ctx: _Context, quick: bool, progress) -> tuple[dict, dict, dict]:
+def _run_robust(ctx: StudyContext, quick: bool, progress) -> tuple[dict, dict, dict]:
     """Worst-case design over the [robust] sample set, and the nominal optimum beside it."""
-    from .robust import RobustEvaluator, exchange_ipopt, sample_set, worst_case
+    from .robust import (
+        RobustEvaluator,
+        exchange_ipopt,
+        sample_set,
+        usable_bandwidth,
+        worst_case,
+    )
 
     study = ctx.study
     box = study.robust.box(ctx.params)
@@ -476,13 +541,15 @@ def _run_robust(ctx: _Context, quick: bool, progress) -> tuple[dict, dict, dict]
     evaluator = BatchEvaluator(
         ctx.kind, ctx.structure, ctx.params, ctx.controller, (*ctx.variables, *names)
     )
-    robust = RobustEvaluator(evaluator, len(ctx.variables), samples, objectives, constraints)
+    robust = RobustEvaluator(
+        evaluator, len(ctx.variables), samples, objectives, constraints, study.robust.usage_at
+    )
     status: dict[str, Any] = {}
     status["optuna"], candidates = _run_optuna(ctx, quick, progress, evaluator=robust)
     key = objectives[0].key
     robust_design = list(candidates[0])
     if study.optimizer.method == "optuna+ipopt":
-        problem = _ipopt_problem(ctx)
+        problem = ipopt_problem(ctx)
         exchange = exchange_ipopt(
             problem,
             robust,
@@ -504,7 +571,12 @@ def _run_robust(ctx: _Context, quick: bool, progress) -> tuple[dict, dict, dict]
     else:
         nominal = []
     nominal_best = _pick_best(ctx, nominal, "nominal optimum") if nominal else None
-    best = ctx.record_design(robust_design, "robust optimum")
+    guaranteed = study.robust.usage_at == "guaranteed"
+    best = ctx.record_design(
+        robust_design,
+        "robust optimum" + (", usage at the guaranteed bandwidth" if guaranteed else ""),
+        worst_case(robust, robust_design, key)["value"] if guaranteed else None,
+    )
 
     def summary(design):
         full = robust.per_sample(np.asarray(design, float)[None, :])
@@ -517,6 +589,10 @@ def _run_robust(ctx: _Context, quick: bool, progress) -> tuple[dict, dict, dict]
         return {
             "variables": dict(zip(ctx.variables, map(float, design), strict=True)),
             "nominal_" + key: worst["nominal"],
+            # what a 1 cm pilot sine gets at the nominal plant within the usage limits
+            "nominal_usable_" + key: usable_bandwidth(robust, design, 0, constraints)
+            if key.endswith("bandwidth_hz")
+            else worst["nominal"],
             "worst_" + key: worst["value"],
             "worst_sample": dict(zip(names, map(float, samples[worst["sample"]]), strict=True)),
             "all_samples_stable": worst["all_stable"],
@@ -529,15 +605,18 @@ def _run_robust(ctx: _Context, quick: bool, progress) -> tuple[dict, dict, dict]
         "ranges": {n: list(v) for n, v in box.items()},
         "samples": int(samples.shape[0]),
         "vertices": study.robust.vertices,
+        "usage_at": study.robust.usage_at,
         "robust_design": summary(robust_design),
         "nominal_optimum": summary(list(nominal_best["variables"].values()))
         if nominal_best
         else None,
     }
+    if guaranteed:
+        best["usable_bandwidth_hz"] = robust_record["robust_design"]["nominal_usable_" + key]
     if nominal_best:
         r, n = robust_record["robust_design"], robust_record["nominal_optimum"]
         robust_record["worst_case_gain"] = r["worst_" + key] - n["worst_" + key]
-        robust_record["cost_at_nominal"] = n["nominal_" + key] - r["nominal_" + key]
+        robust_record["cost_at_nominal"] = n["nominal_usable_" + key] - r["nominal_usable_" + key]
     return status, best, robust_record
 
 
@@ -548,7 +627,7 @@ def run_study(
     progress: Callable[[int, int, Any], None] | None = None,
 ) -> dict:
     """Run ``study`` (resuming its Optuna storage), write and return its record."""
-    ctx = _Context(study)
+    ctx = StudyContext(study)
     method = study.optimizer.method
     status: dict[str, Any] = {}
     best = None
@@ -573,7 +652,7 @@ def run_study(
         status["ipopt"], candidates = _run_ipopt(ctx, quick, [list(study.initial)], progress)
         best = _pick_best(ctx, candidates, "ipopt")
     record = {
-        "provenance": _provenance(study, quick),
+        "provenance": provenance(study, quick),
         "study": study.to_dict(),
         "model": ctx.kind,
         "structure": ctx.structure.key,

@@ -73,20 +73,23 @@ from .controller import (
     controller_parameter_info,
 )
 from .evaluation import Design
+from .modal import direct_response, phase_margins_from_t
 from .records import save_figure_atomic, write_text_atomic
+from .schema_errors import (
+    PARAMETER_NEEDS,
+    FieldIssue,
+    dotted,
+    error_message,
+    parameter_message,
+    short,
+    unknown_choice,
+)
 from .study import (
-    _NEEDS,
     HARDWARE_LIMITS,
     METRICS,
     Constraint,
     Structure,
     StudyError,
-    _dotted,
-    _human,
-    _Issue,
-    _parameter_message,
-    _short,
-    _unknown,
     check_name,
     check_results,
     load_study,
@@ -99,6 +102,8 @@ __all__ = [
     "SUMMARY_METRICS",
     "Sweep",
     "SweepEvaluator",
+    "format_value",
+    "json_number",
     "load_sweep",
     "plot_heatmap",
     "run_sweep",
@@ -156,7 +161,7 @@ class RangeSpec(NamedTuple):
 
 def _number(value: Any, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"{what} must be a number, got {_short(value)}")
+        raise ValueError(f"{what} must be a number, got {short(value)}")
     if not math.isfinite(value):
         raise ValueError(f"{what} must be a finite number, got {value!r}")
     return float(value)
@@ -187,7 +192,7 @@ def _range(value: Any) -> RangeSpec:
             raise ValueError(f"expected '±P%' such as '±30%', got {value!r}")
         pct = float(match[1])
     else:
-        raise ValueError(f"must be [low, high], {{ pct = P }} or '±P%', got {_short(value)}")
+        raise ValueError(f"must be [low, high], {{ pct = P }} or '±P%', got {short(value)}")
     pct = _number(pct, "pct")
     if pct <= 0:
         raise ValueError(f"pct must be > 0, got {pct}")
@@ -208,6 +213,9 @@ class SweepInfo(_Table):
     grid_points: Annotated[int, Field(ge=2)] = 5
     results: str | None = None
     precision: Literal["float32", "float64"] = "float32"
+    usage_frequency_hz: Annotated[FiniteFloat, Field(gt=0)] | None = None
+    """Frequency [Hz] of the 1 cm pilot sine for the usage limits; default each sample's own
+    rotor bandwidth, or the guaranteed bandwidth of a robust study's design."""
 
     @field_validator("name")
     @classmethod
@@ -231,9 +239,9 @@ def _check_parameter_names(names, clash: str) -> None:
         target = _canonical(name)
         if target not in (*_PLANT, *_CONTROLLER):
             choices = (*DESIGN_ALIASES, *_PLANT, *_CONTROLLER)
-            raise _Issue((name,), _unknown(name, choices, "parameter "))
+            raise FieldIssue((name,), unknown_choice(name, choices, "parameter "))
         if target in seen:
-            raise _Issue((name,), f"{name} and {seen[target]} " + clash.format(target=target))
+            raise FieldIssue((name,), f"{name} and {seen[target]} " + clash.format(target=target))
         seen[target] = name
 
 
@@ -257,28 +265,28 @@ class DesignTable(_Table):
     def _one(self) -> DesignTable:
         given = [k for k in ("study", "table", "kind") if getattr(self, k) is not None]
         if not given:
-            raise _Issue(
+            raise FieldIssue(
                 (),
                 "missing; give study = 'FILE' (its result's best design), table = 'FILE' with "
                 "row = N (a gain-table row), or kind = '2mass'/'3mass' with values and structure",
             )
         if len(given) > 1:
-            raise _Issue(
+            raise FieldIssue(
                 (given[1],), f"give one of study, table or kind, not {' and '.join(given)}"
             )
         if self.table is not None:
             for key in ("values", "structure"):
                 if getattr(self, key):
-                    raise _Issue((key,), "only with kind (the table row fixes the design)")
+                    raise FieldIssue((key,), "only with kind (the table row fixes the design)")
             return self
         if self.study is not None:
             if self.kind is not None:
-                raise _Issue(("kind",), "give study or kind, not both")
+                raise FieldIssue(("kind",), "give study or kind, not both")
             for key in ("values", "structure"):
                 if getattr(self, key):
-                    raise _Issue((key,), "only with kind (the study's result fixes the design)")
+                    raise FieldIssue((key,), "only with kind (the study's result fixes the design)")
             if not self.study.strip():
-                raise _Issue(("study",), "must be a study file path")
+                raise FieldIssue(("study",), "must be a study file path")
         return self
 
 
@@ -341,7 +349,7 @@ def _message(error: Mapping[str, Any]) -> tuple[tuple[str | int, ...], str]:
         table = _table_at(loc[:-1])
         keys = f"; expected one of {', '.join(_keys(table))}" if table else ""
         return loc, f"unknown key{keys}"
-    return _human(error)
+    return error_message(error)
 
 
 # --------------------------------------------------------------------------------------------
@@ -377,12 +385,12 @@ class Sweep:
     ) -> Sweep:
         """Validate a parsed sweep; every problem is one :class:`StudyError` line."""
         if not isinstance(data, Mapping):
-            raise StudyError(source, "", f"a sweep must be a table, got {_short(data)}")
+            raise StudyError(source, "", f"a sweep must be a table, got {short(data)}")
         try:
             plan = SweepFile.model_validate(dict(data))
         except ValidationError as exc:
             loc, message = _message(exc.errors()[0])
-            raise StudyError(source, _dotted(loc), message) from None
+            raise StudyError(source, dotted(loc), message) from None
         base = base_dir if base_dir is not None else Path.cwd()
         design, origin, study_constraints = _resolve_design(plan.design, source, base)
         ranges = _resolve_ranges(plan, design, source)
@@ -410,6 +418,12 @@ class Sweep:
         if plan.sweep.sampler in ("grid", "vertices"):
             sweep.row_count()  # checks the size
         return sweep
+
+    @property
+    def usage_frequency_hz(self) -> float | None:
+        """The usage limits' pilot-sine frequency [Hz], None for each sample's own bandwidth."""
+        given = self.plan.sweep.usage_frequency_hz
+        return given if given is not None else self.origin.get("guaranteed_bandwidth_hz")
 
     def with_samples(self, samples: int) -> Sweep:
         """The same sweep with another sample budget (sobol, lhs, montecarlo only)."""
@@ -535,11 +549,20 @@ def _resolve_design(
             "best_source": best.get("source"),
             "best_feasible": best.get("feasible"),
         }
+        robust = record.get("robust") or {}
+        if robust.get("usage_at") == "guaranteed":
+            worst = {
+                k: v
+                for k, v in robust["robust_design"].items()
+                if k.startswith("worst_") and k.endswith("bandwidth_hz") and "feasible" not in k
+            }
+            if worst:
+                origin["guaranteed_bandwidth_hz"] = next(iter(worst.values()))
         return design, origin, tuple(study.constraints)
     structure = (table.structure or Structure()).build()
     values = {_canonical(k): float(v) for k, v in table.values.items()}
     for name in values:
-        need = _NEEDS.get(name)
+        need = PARAMETER_NEEDS.get(name)
         if need is not None and not need[0](structure):
             alias = next(k for k in table.values if _canonical(k) == name)
             raise StudyError(source, f"design.values.{alias}", f"needs {need[1]}")
@@ -549,7 +572,7 @@ def _resolve_design(
         params = thesis(**plant)
         gains = ControllerParameters.default(**controller)
     except ValueError as exc:
-        name, problem = _parameter_message(exc)
+        name, problem = parameter_message(exc)
         alias = next((k for k in table.values if _canonical(k) == name), name)
         raise StudyError(source, f"design.values.{alias}" if alias else "design", problem) from None
     design = Design(table.kind, params, structure, gains)  # type: ignore[arg-type]
@@ -597,7 +620,7 @@ def _invalid(design: Design, values: dict[str, float]) -> str:
         if controller:
             design.controller.replace(**controller)
     except ValueError as exc:
-        name, problem = _parameter_message(exc)
+        name, problem = parameter_message(exc)
         return f"{name} {problem}" if name else problem
     return ""
 
@@ -640,8 +663,8 @@ def _check_used(
             hint = ""
             if design.kind == "3mass" and name.startswith("rotor_"):
                 hint = " (the 3-mass rotor is swashplate_* and blade_*)"
-            elif name in _NEEDS:
-                hint = f" (it needs {_NEEDS[name][1]})"
+            elif name in PARAMETER_NEEDS:
+                hint = f" (it needs {PARAMETER_NEEDS[name][1]})"
             raise StudyError(
                 source,
                 f"ranges.{written[name]}",
@@ -685,7 +708,7 @@ def sample_unit(
     ``numpy.random.default_rng(seed)``.
     """
     if sampler not in SAMPLERS:
-        raise ValueError(f"sampler: {_unknown(sampler, SAMPLERS)}")
+        raise ValueError(f"sampler: {unknown_choice(sampler, SAMPLERS)}")
     if sampler == "sobol":
         engine = _qmc("sobol", d, seed)
         with warnings.catch_warnings():
@@ -736,6 +759,7 @@ class SweepEvaluator:
         channels: Sequence[str] = ("x_R",),
         phase: Sequence[str] = (),
         usage: bool = True,
+        usage_frequency_hz: float | None = None,
         margins: bool = True,
         compile: bool = True,
     ) -> None:
@@ -758,6 +782,7 @@ class SweepEvaluator:
         self.rotor = "x_p" if design.kind == "1mass" else "x_R"
         self.channels = tuple(dict.fromkeys((self.rotor, *channels)))
         self.phase = tuple(phase)
+        self.usage_frequency_hz = usage_frequency_hz
         out_names = [s.name for s in self.model.outputs]
         self.usage = {s: k for s, k in USAGE.items() if s in out_names} if usage else {}
         self.margins = margins
@@ -916,6 +941,8 @@ class SweepEvaluator:
             lap("phase_margin")
         if self.usage:
             f_b = out[f"{self.rotor}.bandwidth_hz"]
+            if self.usage_frequency_hz is not None:
+                f_b = np.full_like(f_b, self.usage_frequency_hz)
             ok = stable & np.isfinite(f_b)
             w = 2 * np.pi * np.where(ok, f_b, 1.0)
             for signal in self.usage:
@@ -934,7 +961,7 @@ class SweepEvaluator:
         With T = c_cmd (sI − A)⁻¹ b_brk/(1 − d)² + d/(1 − d), the closed-loop transfer from a
         disturbance at the break to x_v_cmd, L = −T/(1 + T); so |L| = 1 exactly where
         Re T(jω) = −1/2, a real rational function of ω² with the closed loop's poles, whose
-        crossings :func:`_margins_from_t` brackets with certified bounds and refines.
+        crossings :func:`phase_margins_from_t` brackets with certified bounds and refines.
         """
         N = values.shape[0]
         pm = np.full(N, np.nan)
@@ -950,7 +977,7 @@ class SweepEvaluator:
             cv = (m["c_cmd"][sel][:, None, :] @ V[sel])[:, 0, :]
             wb = (Vinv[sel] @ m["b_brk"][sel][:, :, None])[:, :, 0]
             r = cv * wb * (g[sel] ** 2)[:, None]
-            value, failed = _margins_from_t(lam[sel], r, dd[sel])
+            value, failed = phase_margins_from_t(lam[sel], r, dd[sel])
             pm[sel] = value
             exact += list(np.arange(N)[sel][failed])
         for i in exact:
@@ -977,7 +1004,7 @@ class SweepEvaluator:
             self._batch = BatchEvaluator(
                 d.kind, d.structure, d.params, d.controller, self.variables
             )
-        return self._batch._phase_margin(self._batch.parameter_matrix(values))
+        return self._batch.phase_margin(values)
 
 
 class _ModalStack:
@@ -989,8 +1016,6 @@ class _ModalStack:
 
     def response(self, row: int, b, c, d, w: np.ndarray) -> np.ndarray:
         """G(jw) of output ``row`` for w of shape (N,) or (N, m), rad/s."""
-        from .batch import _respond
-
         r = self.residues[:, row, :]
         w2 = w if w.ndim == 2 else w[:, None]
         g = d[:, None] + np.sum(
@@ -998,7 +1023,7 @@ class _ModalStack:
         )
         idx = np.flatnonzero(self.direct)
         for j in range(w2.shape[1]) if idx.size else ():
-            g[idx, j] = _respond(self.a[idx], b[idx], c[idx], d[idx], w2[idx, j])
+            g[idx, j] = direct_response(self.a[idx], b[idx], c[idx], d[idx], w2[idx, j])
         return g if w.ndim == 2 else g[:, 0]
 
 
@@ -1055,206 +1080,6 @@ def _phase_from_dc(modal: _ModalStack, row, b, c, d, dc, f_hz: float = 10.0) -> 
     return np.degrees(np.unwrap(np.angle(g), axis=1)[:, -1])
 
 
-# --- gain crossovers from the closed loop ----------------------------------------------------
-
-_XLOCAL = np.array([-4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0])
-_XCOARSE = 16
-_NEWTON_RTOL = 1e-13
-_ROUNDS = 48
-_SLACK = 64.0 * np.finfo(float).eps
-
-
-def _h(x, mu, c, e):
-    """h = e + Re Σ c_k/(x − μ_k) and dh/dx at ``x`` (K, M) for models ``mu, c`` (K, m).
-
-    In real arithmetic (as ``batch_metrics._eval_points``): with x − μ_k = u − jq and
-    c_k = α + jβ, Re(c/(x − μ)) = (αu − βq)/(u² + q²) and
-    Re(c/(x − μ)²) = (α(u² − q²) − 2βuq)/(u² + q²)².
-    """
-    mur, mui, cr, ci = mu.real, mu.imag, c.real, c.imag
-    if x.shape[1] == 1:  # one point per model: vectorise over the terms instead
-        u = x - mur
-        inv = 1.0 / (u * u + mui * mui)
-        h = e + ((cr * u - ci * mui) * inv).sum(axis=1)
-        dh = -((cr * (u * u - mui * mui) - 2.0 * ci * u * mui) * (inv * inv)).sum(axis=1)
-        return h[:, None], dh[:, None]
-    h = np.empty_like(x)
-    h[...] = e[:, None]
-    dh = np.zeros_like(x)
-    for k in range(mu.shape[1]):
-        sl = slice(k, k + 1)
-        q = mui[:, sl]
-        al, bq = cr[:, sl], ci[:, sl] * q
-        u = x - mur[:, sl]
-        u2 = u * u
-        inv = 1.0 / (u2 + q * q)
-        au = al * u
-        h += (au - bq) * inv
-        dh -= (au * u - al * q * q - 2.0 * bq * u) * (inv * inv)
-    return h, dh
-
-
-def _bounds(a, b, mu, absc, s0):
-    """S1..S4 = Σ|c_k|/dist(μ_k, [a, b])^m for intervals (K, M); b may be inf.
-
-    S2 and S4 are summed; the odd ones bounded by Cauchy–Schwarz (S1 <= √(S0 S2),
-    S3 <= √(S2 S4), S0 = Σ|c_k|), as batch_metrics does.
-    """
-    mur, q2 = mu.real, mu.imag**2
-    if a.shape[1] == 1:  # one interval per model: vectorise over the terms instead
-        with np.errstate(invalid="ignore"):
-            dx = np.maximum(np.maximum(a - mur, mur - b), 0.0)
-        inv = 1.0 / (dx * dx + q2)
-        w = absc * inv
-        s2, s4 = w.sum(axis=1)[:, None], (w * inv).sum(axis=1)[:, None]
-        return np.sqrt(s0 * s2), s2, np.sqrt(s2 * s4), s4
-    s2, s4 = np.zeros_like(a), np.zeros_like(a)
-    for k in range(mu.shape[1]):
-        sl = slice(k, k + 1)
-        re = mur[:, sl]
-        with np.errstate(invalid="ignore"):
-            dx = np.maximum(np.maximum(a - re, re - b), 0.0)
-        inv = 1.0 / (dx * dx + q2[:, sl])
-        w = absc[:, sl] * inv
-        s2 += w
-        s4 += w * inv
-    return np.sqrt(s0 * s2), s2, np.sqrt(s2 * s4), s4
-
-
-def _certify(a, b, ha, hb, da, db, mu, absc, e):
-    """(no crossing, exactly one crossing) on intervals [a, b] of h (rigorous bounds)."""
-    finite = np.isfinite(b)
-    s1, s2, s3, s4 = _bounds(a, b, mu, absc, absc.sum(axis=1)[:, None])
-    hw = np.where(finite, 0.5 * (b - a), 0.0)
-    slack0 = _SLACK * (np.abs(e)[:, None] + s1)
-    e0 = hw * hw * s3 + slack0
-    e1 = 3.0 * hw * hw * s4 + _SLACK * s2
-    same = (ha > 0) == (hb > 0)
-    none = same & (np.minimum(np.abs(ha), np.abs(hb)) > e0) & (ha != 0) & (hb != 0)
-    one = (ha * hb < 0) & ((da > 0) == (db > 0)) & (np.minimum(np.abs(da), np.abs(db)) > e1)
-    # the tail [x_last, ∞): |h − e| <= S1 there
-    tail = ~finite & (np.abs(e)[:, None] > s1 + slack0) & ((ha > 0) == (e[:, None] > 0))
-    return np.where(finite, none, tail), np.where(finite, one, False)
-
-
-def _margins_from_t(lam, r, dd) -> tuple[np.ndarray, np.ndarray]:
-    """Phase margins (deg, smallest |PM|; inf without a crossover) and the failed samples."""
-    K = lam.shape[0]
-    # one term per real pole and per conjugate pair (weight 2); modes with a feature inside
-    # x > 0 (Re μ > 0, i.e. ζ < 1/√2) first, then the others, then padding (c = 0)
-    keep = lam.imag >= 0.0
-    peaky = (lam.imag > 0.0) & (lam.imag**2 > lam.real**2)
-    order = np.argsort(np.where(peaky, 0, np.where(keep, 1, 2)), axis=1, kind="stable")
-    m = int(keep.sum(axis=1).max())
-    m_loc = int(peaky.sum(axis=1).max())
-    sel = order[:, :m]
-    valid = np.take_along_axis(keep, sel, axis=1)
-    lk = np.take_along_axis(lam, sel, axis=1)
-    rk = np.take_along_axis(r, sel, axis=1)
-    weight = np.where(lk.imag > 0.0, 2.0, 1.0)
-    c = np.where(valid, -weight * lk * rk, 0.0)  # Re T(jω) = dd + Σ Re c_k/(ω² − μ_k)
-    mu = np.where(valid, -(lk * lk), -1.0 + 0.0j)
-    absc = np.abs(c)
-    e = dd + 0.5
-
-    # grid in x = ω² (as batch_metrics: coarse log points, far points, each mode's peak region)
-    wn = np.where(valid, np.abs(lk), np.nan)
-    w_lo, w_hi = 0.1 * np.nanmin(wn, axis=1), 3.0 * np.nanmax(wn, axis=1)
-    coarse = w_lo[:, None] * (w_hi / w_lo)[:, None] ** np.linspace(0.0, 1.0, _XCOARSE)[None, :]
-    far = np.concatenate(
-        [w_lo[:, None] * np.array([1e-4, 1e-2, 0.3]), w_hi[:, None] * np.array([3.0, 30.0, 1e3])],
-        axis=1,
-    )
-    local = np.take_along_axis(peaky, sel[:, :m_loc], axis=1)
-    mur, mui = mu.real[:, :m_loc, None], np.abs(mu.imag)[:, :m_loc, None]
-    xloc = mur + _XLOCAL[None, None, :] * mui
-    xloc = np.where(local[:, :, None] & (xloc > 0.0), xloc, 0.0).reshape(K, -1)
-    x = np.sort(np.concatenate([np.zeros((K, 1)), far**2, coarse**2, xloc], axis=1), axis=1)
-    hx, dx = _h(x, mu, c, e)
-    inf = np.full((K, 1), np.inf)
-    zero = np.zeros((K, 1))
-    a, b = x, np.concatenate([x[:, 1:], inf], axis=1)
-    ha, hb = hx, np.concatenate([hx[:, 1:], zero], axis=1)
-    da, db = dx, np.concatenate([dx[:, 1:], zero], axis=1)
-    none, one = _certify(a, b, ha, hb, da, db, mu, absc, e)
-    s = np.broadcast_to(np.arange(K)[:, None], x.shape)
-    found = [(s[one], a[one], b[one], ha[one], hb[one])]
-    todo = ~(none | one)
-    s, a, b, ha, hb, da, db = (v[todo] for v in (s, a, b, ha, hb, da, db))
-    failed = np.zeros(K, dtype=bool)
-    for _ in range(_ROUNDS):
-        if not s.size:
-            break
-        with np.errstate(invalid="ignore", over="ignore"):
-            mid = np.where(
-                np.isinf(b),
-                100.0 * np.maximum(a, 1e-300),
-                np.where((a > 0) & (b > 4 * a), np.sqrt(a * b), 0.5 * (a + b)),
-            )
-        mus, abss, es = mu[s], absc[s], e[s]
-        hm, dm = (v[:, 0] for v in _h(mid[:, None], mus, c[s], es))
-        s = np.concatenate([s, s])
-        mus, abss, es = np.concatenate([mus, mus]), np.concatenate([abss, abss]), np.r_[es, es]
-        a, b = np.concatenate([a, mid]), np.concatenate([mid, b])
-        ha, hb = np.concatenate([ha, hm]), np.concatenate([hm, hb])
-        da, db = np.concatenate([da, dm]), np.concatenate([dm, db])
-        none, one = (
-            v[:, 0]
-            for v in _certify(
-                a[:, None],
-                b[:, None],
-                ha[:, None],
-                hb[:, None],
-                da[:, None],
-                db[:, None],
-                mus,
-                abss,
-                es,
-            )
-        )
-        found.append((s[one], a[one], b[one], ha[one], hb[one]))
-        todo = ~(none | one)
-        s, a, b, ha, hb, da, db = (v[todo] for v in (s, a, b, ha, hb, da, db))
-    failed[np.unique(s)] = True
-
-    pm = np.full(K, np.inf)
-    fs, lo, hi, hlo, hhi = (np.concatenate(v) for v in zip(*found, strict=True))
-    if fs.size:
-        root = _newton(fs, lo, hi, hlo, hhi, mu, c, e)
-        w = np.sqrt(root)
-        t = dd[fs] + np.sum(r[fs] / (1j * w[:, None] - lam[fs]), axis=1)
-        loop = -t / (1.0 + t)
-        value = np.mod(np.degrees(np.angle(loop)), 360.0) - 180.0
-        order = np.lexsort((np.abs(value), fs))
-        first = np.r_[True, fs[order][1:] != fs[order][:-1]]
-        pm[fs[order][first]] = value[order][first]
-    return pm, failed
-
-
-def _newton(s, lo, hi, hlo, hhi, mu, c, e, iterations: int = 60) -> np.ndarray:
-    """The root of h in each certified bracket [lo, hi] (h monotone there): Newton steps from
-    the secant point, bisection when a step leaves the bracket; relative step 1e-13 in x."""
-    lo, hi = lo.copy(), hi.copy()
-    mu, c, e = mu[s], c[s], e[s]
-    x = lo - hlo * (hi - lo) / (hhi - hlo)
-    x = np.where((x > lo) & (x < hi), x, 0.5 * (lo + hi))
-    positive = hlo > 0
-    for _ in range(iterations):
-        hx, dx = (v[:, 0] for v in _h(x[:, None], mu, c, e))
-        left = (hx > 0) == positive
-        lo = np.where(left, x, lo)
-        hi = np.where(left, hi, x)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xn = x - hx / dx
-        new = np.where(np.isfinite(xn) & (xn >= lo) & (xn <= hi), xn, 0.5 * (lo + hi))
-        new = np.where(hx == 0, x, new)
-        converged = (np.abs(new - x) <= _NEWTON_RTOL * np.abs(new)) | (hi - lo <= _NEWTON_RTOL * hi)
-        x = new
-        if converged.all():
-            break
-    return x
-
-
 # --------------------------------------------------------------------------------------------
 # constraints
 # --------------------------------------------------------------------------------------------
@@ -1290,7 +1115,7 @@ def _within(value: np.ndarray, low, high) -> np.ndarray:
 
 
 def _check(sweep: Sweep, out: Mapping[str, np.ndarray], values: np.ndarray):
-    """(meets every constraint, per-constraint satisfied) — ``_Context.check`` on arrays."""
+    """(meets every constraint, per-constraint satisfied) — ``StudyContext.check`` on arrays."""
     from .study_run import batch_key
 
     stable = np.asarray(out["stable"], dtype=bool)
@@ -1348,7 +1173,13 @@ class _Engine:
         d = sweep.design
         self.kind = engine
         if engine == "fast":
-            self.fast = SweepEvaluator(d, sweep.variables, channels=channels, phase=phase)
+            self.fast = SweepEvaluator(
+                d,
+                sweep.variables,
+                channels=channels,
+                phase=phase,
+                usage_frequency_hz=sweep.usage_frequency_hz,
+            )
             self.compiled = self.fast.compiled
             self.reason = self.fast.function.reason
         elif engine == "batch":
@@ -1359,8 +1190,9 @@ class _Engine:
             )
             self.compiled, self.reason = False, "BatchEvaluator: interpreted Function.map"
         else:
-            raise ValueError(f"engine: {_unknown(engine, ('fast', 'batch'))}")
+            raise ValueError(f"engine: {unknown_choice(engine, ('fast', 'batch'))}")
         self.columns = list(metric_columns(sweep))
+        self.usage_frequency_hz = sweep.usage_frequency_hz
         self.seconds = {"matrices": 0.0, "metrics": 0.0}
 
     def __call__(self, values: np.ndarray) -> dict[str, np.ndarray]:
@@ -1370,6 +1202,9 @@ class _Engine:
         else:
             t = time.perf_counter()
             out = self.batch.evaluate(values, chunk=values.shape[0])
+            if self.usage_frequency_hz is not None:
+                usage = self.batch.usage(values, self.usage_frequency_hz, chunk=values.shape[0])
+                out.update({k: np.where(out["stable"], v, np.nan) for k, v in usage.items()})
             self.seconds["metrics"] += time.perf_counter() - t
         missing = [k for k in self.columns if k not in out]
         if missing:
@@ -1429,11 +1264,11 @@ def check_heatmap(sweep: Sweep, heatmap: Sequence[str]) -> tuple[str, str, str]:
     metric, px, py = heatmap
     columns = [k for k in metric_columns(sweep) if k != "stable"]
     if metric not in columns:
-        raise ValueError(f"--heatmap: {_unknown(metric, columns, 'metric ')}")
+        raise ValueError(f"--heatmap: {unknown_choice(metric, columns, 'metric ')}")
     names = list(sweep.variables)
     for p in (px, py):
         if _canonical(p) not in names:
-            raise ValueError(f"--heatmap: {_unknown(p, names, 'swept parameter ')}")
+            raise ValueError(f"--heatmap: {unknown_choice(p, names, 'swept parameter ')}")
     if _canonical(px) == _canonical(py):
         raise ValueError("--heatmap: PARAM_X and PARAM_Y must differ")
     return metric, _canonical(px), _canonical(py)
@@ -1648,6 +1483,7 @@ def run_sweep(
             "fraction": counts["meets"] / n,
             "count": counts["meets"],
             "constraints_from": sweep.constraints_from,
+            "usage_frequency_hz": sweep.usage_frequency_hz,
             "constraints": [
                 {
                     "constraint": c.label,
@@ -1766,7 +1602,8 @@ def _write_text_atomic(path: Path, text: str) -> None:
     write_text_atomic(path, text)
 
 
-def _fmt(value: Any, digits: int = 4) -> str:
+def format_value(value: Any, digits: int = 4) -> str:
+    """A summary value for a table cell: ``digits`` significant digits, "-" for None, yes/no."""
     if value is None:
         return "-"
     if isinstance(value, bool):
@@ -1800,17 +1637,17 @@ def summary_rows(summary: Mapping[str, Any]) -> list[tuple[str, str, str, str, s
         rows.append(
             (
                 label,
-                _fmt(summary["nominal"].get(key)),
-                _fmt(_num(p["p5"])),
-                _fmt(_num(p["p50"])),
-                _fmt(_num(p["p95"])),
-                _fmt(_num(worst)) if key in _WORST_OF else "-",
+                format_value(summary["nominal"].get(key)),
+                format_value(json_number(p["p5"])),
+                format_value(json_number(p["p50"])),
+                format_value(json_number(p["p95"])),
+                format_value(json_number(worst)) if key in _WORST_OF else "-",
             )
         )
     return rows
 
 
-def _num(value: Any) -> Any:
+def json_number(value: Any) -> Any:
     """JSON's spelled-out non-finite numbers back to floats."""
     if isinstance(value, str) and value in ("inf", "-inf", "nan"):
         return float(value)
@@ -1830,15 +1667,19 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
         "sample 0)",
         f"- stable: {summary['stable_fraction']:.4%} ({summary['stable_count']} of {s['samples']})",
         f"- yield: {y['fraction']:.4%} ({y['count']}) against {y['constraints_from']}",
+        "- usage limits: 1 cm pilot sine at "
+        + (
+            f"{y['usage_frequency_hz']:.4g} Hz on every sample"
+            if y.get("usage_frequency_hz")
+            else "each sample's own rotor bandwidth"
+        ),
         "",
         "| parameter | low | high | nominal | unit |",
         "| --- | --- | --- | --- | --- |",
     ]
     for name, r in summary["ranges"].items():
-        lines.append(
-            f"| {name} | {_fmt(r['low'], 6)} | {_fmt(r['high'], 6)} | {_fmt(r['nominal'], 6)} "
-            f"| {r['unit']} |"
-        )
+        low, high, nominal = (format_value(r[k], 6) for k in ("low", "high", "nominal"))
+        lines.append(f"| {name} | {low} | {high} | {nominal} | {r['unit']} |")
     lines += [
         "",
         "| metric | nominal | p5 | p50 | p95 | worst |",
@@ -1849,13 +1690,14 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
         lines += ["", "| constraint | min | max | satisfied by |", "| --- | --- | --- | --- |"]
         for c in y["constraints"]:
             lines.append(
-                f"| {c['constraint']} | {_fmt(c['min'])} | {_fmt(c['max'])} "
+                f"| {c['constraint']} | {format_value(c['min'])} | {format_value(c['max'])} "
                 f"| {c['fraction_satisfied']:.4%} |"
             )
     lines += ["", "Worst cases over the stable samples:", ""]
     for key, w in summary["worst_case"].items():
-        params = ", ".join(f"{k} = {_fmt(v, 6)}" for k, v in w["parameters"].items())
-        lines.append(f"- {key}: {_fmt(_num(w['value']), 6)} at sample {w['sample']} ({params})")
+        params = ", ".join(f"{k} = {format_value(v, 6)}" for k, v in w["parameters"].items())
+        value = format_value(json_number(w["value"]), 6)
+        lines.append(f"- {key}: {value} at sample {w['sample']} ({params})")
     t = summary["timing"]
     lines += [
         "",

@@ -22,7 +22,7 @@ from swashlab.design.gain_table import (
     reevaluate,
 )
 from swashlab.design.study import Study, StudyError, load_study
-from swashlab.design.study_run import _Context, run_study
+from swashlab.design.study_run import StudyContext, run_study
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 SHIPPED = STUDIES / "gain-schedule.toml"
@@ -122,7 +122,7 @@ def test_rows_rebuild_the_optimisers_design(scheduled):
     s = load_schedule(path)
     row = table["rows"][1]
     values = [row[v["column"]] for v in table["variables"]]
-    ctx = _Context(s.point(row["bulk_modulus"]))
+    ctx = StudyContext(s.point(row["bulk_modulus"]))
     assert gain_table._design_at(table, row["bulk_modulus"], values) == ctx.design(values)
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swashlab.design.study import Study, load_study
+from swashlab.design.study import Study, StudyError, load_study
 from swashlab.design.study_run import load_result, run_study
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
@@ -90,6 +90,24 @@ def test_running_again_resumes_and_keeps_completed_trials(tmp_path):
     record = run_study(bigger, quick=True)
     assert record["optimizer_status"]["optuna"]["trials_complete"] == 128
     assert study.journal_path.read_bytes().startswith(journal)  # appended, nothing rewritten
+
+
+def test_resuming_a_changed_problem_is_refused_and_writes_nothing(tmp_path, capsys):
+    # Trials of another problem (here: a tighter peak limit) must not be mixed into this one;
+    # a bigger budget alone (above) resumes.
+    small = {"method": "optuna-tpe", "quick_trials": 32, "batch_size": 32}
+    study = _in(tmp_path, "max-bandwidth.toml", optimizer=small)
+    run_study(study, quick=True)
+    before = {p: p.read_bytes() for p in study.results_dir.iterdir()}
+    data = study.to_dict()
+    data["constraints"][0]["max"] = 0.5
+    changed = Study.from_dict(data, source="changed.toml")
+    with pytest.raises(StudyError) as err:
+        run_study(changed, quick=True)
+    message = str(err.value)
+    assert message.startswith("changed.toml: study.name: ") and "constraints changed" in message
+    assert "\n" not in message
+    assert {p: p.read_bytes() for p in study.results_dir.iterdir()} == before
 
 
 def test_kill_minus_nine_loses_no_completed_trial(tmp_path):

@@ -460,3 +460,27 @@ def test_design_from_a_gain_table_row(tmp_path):
 
     with pytest.raises(StudyError, match=r"design\.row"):
         run_sweep(load_sweep(bad), progress=False)
+
+
+@pytest.mark.parametrize("engine", ["fast", "batch"])
+def test_usage_frequency_reads_the_limits_at_one_promised_frequency(tmp_path, engine):
+    # A robust design promises one bandwidth everywhere: with usage_frequency_hz every sample's
+    # 1 cm sine is at that frequency — each row equals evaluate(..., usage_frequency_hz=f).
+    from swashlab.design.sweep import _Engine
+
+    sweep = load_sweep(write(tmp_path, sweep_text(samples=16, extra="usage_frequency_hz = 2.5")))
+    assert sweep.usage_frequency_hz == 2.5
+    rows = [
+        dict(zip(sweep.variables, v, strict=True))
+        for v in sweep.low + np.linspace(0, 1, 5)[:, None] * (sweep.high - sweep.low)
+    ]
+    values = np.array([[r[n] for n in sweep.variables] for r in rows])
+    out = _Engine(sweep, engine)(values)
+    for i, row in enumerate(rows):
+        own = evaluate(design_at(sweep, row))
+        ev = evaluate(design_at(sweep, row), usage_frequency_hz=2.5)
+        assert abs(own.channels["x_R"].bandwidth_hz - 2.5) > 0.1  # the readings differ
+        assert out["sine.flow_l_per_min"][i] == pytest.approx(
+            ev.sine_usage.peak_flow_l_per_min, rel=1e-9
+        )
+        assert out["sine.spool_opening_m"][i] == pytest.approx(ev.sine_usage.peaks["x_v"], rel=1e-9)

@@ -132,6 +132,9 @@ def _print_summary(record: dict) -> None:
                 ],
             )
         )
+    robust = record.get("robust")
+    if robust:
+        _print_robust(robust)
     strategies = record.get("thesis_strategies")
     if strategies:
         print("\nthesis strategies (rotor output):")
@@ -151,6 +154,42 @@ def _print_summary(record: dict) -> None:
                     for s in strategies
                 ],
             )
+        )
+
+
+def _print_robust(robust: dict) -> None:
+    key = next(
+        k[len("worst_") :]
+        for k in robust["robust_design"]
+        if k.startswith("worst_") and k not in ("worst_sample",) and "feasible" not in k
+    )
+    print(
+        f"\nrobustness over {robust['samples']} plant samples"
+        f" (usage limits at {robust.get('usage_at', 'each_sample').replace('_', ' ')} bandwidth):"
+    )
+    rows = []
+    for label in ("robust_design", "nominal_optimum"):
+        entry = robust.get(label)
+        if entry:
+            rows.append(
+                (
+                    label.replace("_", " "),
+                    _fmt(entry["nominal_" + key]),
+                    _fmt(entry.get("nominal_usable_" + key)),
+                    _fmt(entry["worst_" + key]),
+                    entry["samples_violating_constraints"],
+                )
+            )
+    print(
+        table(
+            ["design", "nominal bw [Hz]", "1 cm bw [Hz]", "worst bw [Hz]", "samples violating"],
+            rows,
+        )
+    )
+    if "worst_case_gain" in robust:
+        print(
+            f"worst-case gain {_fmt(robust['worst_case_gain'])} Hz; cost at nominal"
+            f" {_fmt(robust['cost_at_nominal'])} Hz (1 cm bandwidth)"
         )
 
 

@@ -84,7 +84,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _print_summary(summary: dict, results: Path) -> None:
-    from swashlab.design.sweep import _fmt, _num, summary_rows
+    from swashlab.design.sweep import format_value, json_number, summary_rows
 
     s, d, y = summary["sweep"], summary["design"], summary["yield"]
     t = summary["timing"]
@@ -108,8 +108,8 @@ def _print_summary(summary: dict, results: Path) -> None:
                 [
                     (
                         c["constraint"],
-                        _fmt(c["min"]),
-                        _fmt(c["max"]),
+                        format_value(c["min"]),
+                        format_value(c["max"]),
                         f"{c['fraction_satisfied']:.4%}",
                     )
                     for c in y["constraints"]
@@ -118,8 +118,9 @@ def _print_summary(summary: dict, results: Path) -> None:
         )
     print("\nworst cases (stable samples):")
     for key, w in summary["worst_case"].items():
-        params = ", ".join(f"{k}={_fmt(v, 6)}" for k, v in w["parameters"].items())
-        print(f"  {key}: {_fmt(_num(w['value']), 6)} at sample {w['sample']} ({params})")
+        params = ", ".join(f"{k}={format_value(v, 6)}" for k, v in w["parameters"].items())
+        value = format_value(json_number(w["value"]), 6)
+        print(f"  {key}: {value} at sample {w['sample']} ({params})")
     print(f"\nresults: {results}")
     for name in (summary["files"]["samples"], "summary.md", *summary["files"]["plots"].values()):
         print(f"  {name}")
