@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
+import difflib
 import hashlib
 import json
 import math
@@ -382,8 +383,13 @@ class Sweep:
         *,
         base_dir: Path | None = None,
         file_hash: str | None = None,
+        overrides: Mapping[str, float] | None = None,
     ) -> Sweep:
-        """Validate a parsed sweep; every problem is one :class:`StudyError` line."""
+        """Validate a parsed sweep; every problem is one :class:`StudyError` line.
+
+        ``overrides`` (parameter name -> value, e.g. from ``swashlab sweep --set``) change the
+        resolved design, whatever its source; errors name them as ``--set NAME``.
+        """
         if not isinstance(data, Mapping):
             raise StudyError(source, "", f"a sweep must be a table, got {short(data)}")
         try:
@@ -393,6 +399,9 @@ class Sweep:
             raise StudyError(source, dotted(loc), message) from None
         base = base_dir if base_dir is not None else Path.cwd()
         design, origin, study_constraints = _resolve_design(plan.design, source, base)
+        if overrides:
+            design = _override(design, overrides, source)
+            origin = {**origin, "overrides": {k: float(v) for k, v in overrides.items()}}
         ranges = _resolve_ranges(plan, design, source)
         if plan.constraints is not None:
             constraints, origin_c = plan.constraints, "the sweep file"
@@ -579,6 +588,36 @@ def _resolve_design(
     return design, {"from": "inline"}, None
 
 
+def _override(design: Design, overrides: Mapping[str, float], source: str) -> Design:
+    """``design`` with the given plant/controller values changed (``--set NAME=VALUE``)."""
+    plant: dict[str, float] = {}
+    controller: dict[str, float] = {}
+    for written, value in overrides.items():
+        where = f"--set {written}"
+        name = _canonical(written)
+        if not isinstance(value, int | float) or not math.isfinite(value):
+            raise StudyError(source, where, f"must be a finite number, got {value!r}")
+        if name in _PLANT:
+            plant[name] = float(value)
+        elif name in _CONTROLLER:
+            controller[name] = float(value)
+        else:
+            close = difflib.get_close_matches(name, [*_PLANT, *_CONTROLLER, *DESIGN_ALIASES], 1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise StudyError(source, where, f"unknown parameter {written!r}{hint}")
+        need = PARAMETER_NEEDS.get(name)
+        if need is not None and not need[0](design.structure):
+            raise StudyError(source, where, f"needs {need[1]}")
+    try:
+        params = design.params.replace(**plant)
+        gains = design.controller.replace(**controller)
+    except ValueError as exc:
+        name, problem = parameter_message(exc)
+        written = next((k for k in overrides if _canonical(k) == name), name)
+        raise StudyError(source, f"--set {written}", problem) from None
+    return dataclasses.replace(design, params=params, controller=gains)
+
+
 def _resolve_ranges(plan: SweepFile, design: Design, source: str) -> dict[str, tuple[float, float]]:
     out: dict[str, tuple[float, float]] = {}
     for written, spec in plan.ranges.items():
@@ -672,13 +711,33 @@ def _check_used(
             )
 
 
-def load_sweep(path: str | Path) -> Sweep:
-    """Read and validate a sweep file; every problem is one :class:`StudyError` line."""
+def load_sweep(
+    path: str | Path,
+    *,
+    design: Mapping[str, Any] | None = None,
+    overrides: Mapping[str, float] | None = None,
+) -> Sweep:
+    """Read and validate a sweep file; every problem is one :class:`StudyError` line.
+
+    ``design`` replaces the file's ``[design]`` table (its paths relative to the current
+    folder, as a command line gives them); ``overrides`` change single design values. Both
+    enter the sweep's hash, so stored results of the plain file are not taken for theirs.
+    """
     label = str(path)
     file = Path(path)
     data, raw = read_toml(path, "sweep")
+    digest = hashlib.sha256(raw)
+    base = file.parent
+    if design is not None:
+        data = {**data, "design": {**design}}
+        for key in ("study", "table"):
+            if isinstance(data["design"].get(key), str):
+                data["design"][key] = str(Path(data["design"][key]).resolve())
+    if design is not None or overrides:
+        extra = {"design": data.get("design") if design else None, "overrides": overrides}
+        digest.update(json.dumps(extra, sort_keys=True, default=str).encode())
     return Sweep.from_dict(
-        data, source=label, base_dir=file.parent, file_hash=hashlib.sha256(raw).hexdigest()
+        data, source=label, base_dir=base, file_hash=digest.hexdigest(), overrides=overrides
     )
 
 

@@ -454,6 +454,12 @@ def test_design_from_a_gain_table_row(tmp_path):
     summary = run_sweep(sweep, progress=False)
     expected = evaluate(row_design(table, 0)).channels["x_R"].bandwidth_hz
     assert summary["nominal"]["x_R.bandwidth_hz"] == pytest.approx(expected, rel=1e-9)
+    # the same row named on the command line, over a file whose own design differs
+    other = write(tmp_path, f'[sweep]\nname = "cl-row"\nsamples = 8\n{SMALL}', "other.toml")
+    assert main(["sweep", str(other), "--no-progress", "--table", str(path), "--row", "0"]) == 0
+    stored = json.loads((tmp_path / "results" / "cl-row" / "summary.json").read_text())
+    assert stored["design"]["from"] == "gain table"
+    assert stored["nominal"]["x_R.bandwidth_hz"] == pytest.approx(expected, rel=1e-9)
     bad = tmp_path / "bad.toml"
     bad.write_text(sweep_file.read_text().replace("row = 0", "row = 5"))
     from swashlab.design.study import StudyError
@@ -484,3 +490,74 @@ def test_usage_frequency_reads_the_limits_at_one_promised_frequency(tmp_path, en
             ev.sine_usage.peak_flow_l_per_min, rel=1e-9
         )
         assert out["sine.spool_opening_m"][i] == pytest.approx(ev.sine_usage.peaks["x_v"], rel=1e-9)
+
+
+def test_design_from_the_command_line(tmp_path, capsys):
+    # --set changes design values on top of the file's design, --study / --table replace it;
+    # the nominal sample is then that design's exact evaluation.
+    from swashlab.design.controller import ControllerParameters, ControllerStructure
+    from swashlab.models import thesis
+
+    path = write(tmp_path, f'[sweep]\nname = "cl"\nsamples = 16\n{SMALL}')
+    assert main(["sweep", str(path), "--no-progress", "--json", "--set", "K_ls=0.3"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    reference = evaluate(
+        Design(
+            "2mass",
+            thesis(layshaft_ratio=0.3),
+            ControllerStructure(),
+            ControllerParameters.default(),
+        )
+    )
+    assert data["nominal"]["x_R.bandwidth_hz"] == pytest.approx(
+        reference.channels["x_R"].bandwidth_hz, rel=1e-9
+    )
+    assert data["design"]["overrides"] == {"K_ls": 0.3}
+
+    study = tmp_path / "tiny.toml"
+    study.write_text(
+        '[study]\nname = "tiny"\nseed = 1\n[model]\nkind = "2mass"\n[structure]\nsca = "P"\n'
+        '[controller]\nsca_kp = 0.8\n[optimizer]\nmethod = "none"\n'
+        '[[constraints]]\nmetric = "stable"\n'
+    )
+    assert main(["study", "run", str(study), "--no-progress"]) == 0
+    capsys.readouterr()
+    args = ["sweep", str(path), "--no-progress", "--json", "--study", str(study)]
+    assert main([*args, "--set", "K_P=0.4"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    reference = evaluate(
+        Design(
+            "2mass",
+            thesis(),
+            ControllerStructure(sca="P"),
+            ControllerParameters.default(sca_kp=0.4),
+        )
+    )
+    assert data["design"]["from"] == "study" and data["design"]["controller"]["sca_kp"] == 0.4
+    assert data["nominal"]["x_R.bandwidth_hz"] == pytest.approx(
+        reference.channels["x_R"].bandwidth_hz, rel=1e-9
+    )
+
+
+@pytest.mark.parametrize(
+    "setting, field, problem",
+    [
+        ("blade_mas=3", "--set blade_mas", "did you mean 'blade_mass'"),
+        ("rotor_mass=-1", "--set rotor_mass", "must be > 0 kg"),
+        ("K_ls=nan", "--set K_ls", "finite"),
+        ("K_P=1", "--set K_P", "needs"),
+        ("K_ls", "--set", "expected NAME=VALUE"),
+    ],
+)
+def test_bad_command_line_design_is_one_line_and_writes_nothing(tmp_path, setting, field, problem):
+    path = write(tmp_path, f'[sweep]\nname = "cl"\nsamples = 16\n{SMALL}')
+    proc = subprocess.run(
+        [SWASHLAB, "sweep", str(path), "--no-progress", "--set", setting],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and field in lines[0] and problem in lines[0], lines
+    assert not (tmp_path / "results").exists()

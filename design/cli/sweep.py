@@ -48,13 +48,51 @@ def register(sub: argparse._SubParsersAction) -> None:
         "~55 s with 2 threads, ~90 s with 1, measured here)",
     )
     parser.add_argument("--chunk", type=int, default=4096, help="samples per chunk (default 4096)")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument(
+        "--study",
+        metavar="FILE",
+        help="sweep this study's best design instead of the file's [design] (its constraints "
+        "define the yield unless the sweep file has its own)",
+    )
+    source.add_argument(
+        "--table", metavar="FILE", help="sweep a gain-table row (CSV, JSON or MAT; see --row)"
+    )
+    parser.add_argument("--row", type=int, default=0, help="gain-table row for --table (0)")
+    parser.add_argument(
+        "--set",
+        metavar="NAME=VALUE",
+        action="append",
+        default=[],
+        help="change one design value (K_ls=0.3, K_P=1.2, blade_mass=45, ...); repeatable",
+    )
     parser.set_defaults(run=_run)
+
+
+def _overrides(items: list[str]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"--set: expected NAME=VALUE, got {item!r}")
+        try:
+            out[name.strip()] = float(text)
+        except ValueError:
+            raise ValueError(f"--set {name.strip()}: not a number: {text!r}") from None
+    return out
 
 
 def _run(args: argparse.Namespace) -> int:
     from swashlab.design import sweep as sw
 
-    sweep = sw.load_sweep(args.file)
+    design = None
+    if args.study:
+        design = {"study": args.study}
+    elif args.table:
+        design = {"table": args.table, "row": args.row}
+    elif args.row:
+        raise ValueError("--row: only with --table")
+    sweep = sw.load_sweep(args.file, design=design, overrides=_overrides(args.set))
     if args.samples is not None:
         sweep = sweep.with_samples(args.samples)
     for name in ("threads", "chunk"):
