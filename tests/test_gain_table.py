@@ -197,6 +197,13 @@ def test_cli_export_and_import(scheduled, tmp_path):
     assert report["reproduced"] and len(report["rows"]) == len(GRID)
     default = cli("export", str(path.parent / "out" / "gain-table.json"), "--format", "csv")
     assert default.returncode == 0 and (path.parent / "out" / "gain-table.csv").exists()
+    # `evaluate --table` is the same re-evaluation
+    same = cli("evaluate", "--table", str(out), "--json")
+    assert same.returncode == 0, same.stderr
+    again = json.loads(same.stdout)
+    assert again["reproduced"] and again["rows"] == report["rows"]
+    both = cli("evaluate", "3mass", "--table", str(out))
+    assert both.returncode == 2 and "drop KIND" in both.stderr
 
 
 def test_interpolated_midpoint_is_evaluated(scheduled, tmp_path):

@@ -20,15 +20,55 @@ from .output import print_json, table
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("evaluate", help="all metrics of one design")
-    parser.add_argument("kind", choices=("2mass", "3mass"))
+    parser = sub.add_parser(
+        "evaluate",
+        help="all metrics of one design",
+        description="All metrics of one design (KIND with --design), or every row of a gain "
+        "table re-evaluated (--table, as `swashlab import`), or its design interpolated --at a "
+        "scheduling value and checked for stability and the table's constraints.",
+    )
+    parser.add_argument("kind", nargs="?", choices=("2mass", "3mass"))
     add_param_arguments(parser)
     add_design_arguments(parser)
     parser.add_argument("--ss", action="store_true", help="add the closed-loop A, B, C, D (JSON)")
+    parser.add_argument(
+        "--table", metavar="FILE", help="re-evaluate a gain table (.csv, .json, .mat or folder)"
+    )
+    parser.add_argument(
+        "--at",
+        type=float,
+        default=None,
+        metavar="VALUE",
+        help="with --table: the design linearly interpolated at this scheduling value",
+    )
     parser.set_defaults(run=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.table is not None:
+        flags = {
+            "kind": "KIND",
+            "design": "--design",
+            "param": "--param",
+            "sca": "--sca",
+            "feedback_actuator": "--feedback-actuator",
+            "servo_damping": "--servo-damping",
+            "ss": "--ss",
+        }
+        given = [
+            flag
+            for name, flag in flags.items()
+            if getattr(args, name, None) not in (None, "", [], False)
+        ]
+        if given:
+            raise ValueError(f"--table: the table fixes the design; drop {given[0]}")
+        from .gaintable import _import
+
+        return _import(argparse.Namespace(table=args.table, at=args.at, json=args.json))
+    if args.kind is None:
+        raise ValueError("evaluate: give KIND (2mass or 3mass), or --table FILE")
+    if args.at is not None:
+        raise ValueError("--at: only with --table")
     plant_design, controller_values = parse_design(args.design)
     params = thesis(**{**plant_overrides(args), **plant_design})
     if args.servo_damping is not None:
