@@ -57,6 +57,7 @@ __all__ = [
     "exact_metric",
     "ipopt_problem",
     "load_result",
+    "optuna_specs",
     "provenance",
     "run_study",
     "screened_starts",
@@ -264,7 +265,10 @@ def plan_fingerprint(study: Study) -> dict[str, str]:
     return out
 
 
-def _optuna_specs(ctx: StudyContext):
+def optuna_specs(
+    ctx: StudyContext,
+) -> tuple[list[VariableSpec], list[ObjectiveSpec], list[ConstraintSpec]]:
+    """The study's variables, objectives and constraints as batch-evaluation specs."""
     variables = [VariableSpec(v.parameter, v.low, v.high, v.log) for v in ctx.study.variables]
     objectives = []
     for o in ctx.study.objectives:
@@ -326,7 +330,7 @@ def ipopt_problem(ctx: StudyContext) -> BandwidthProblem:
 
 def _run_optuna(ctx: StudyContext, quick: bool, progress, evaluator=None) -> tuple[dict, list]:
     study = ctx.study
-    variables, objectives, constraints = _optuna_specs(ctx)
+    variables, objectives, constraints = optuna_specs(ctx)
     if evaluator is None:
         evaluator = BatchEvaluator(
             ctx.kind, ctx.structure, ctx.params, ctx.controller, ctx.variables
@@ -426,7 +430,7 @@ def screened_starts(ctx: StudyContext, count: int) -> list:
     """
     if count <= 0:
         return []
-    _, objectives, constraints = _optuna_specs(ctx)
+    _, objectives, constraints = optuna_specs(ctx)
     evaluator = BatchEvaluator(ctx.kind, ctx.structure, ctx.params, ctx.controller, ctx.variables)
     low, high = ctx.study.bounds
     logs = np.array([v.log for v in ctx.study.variables])
@@ -537,7 +541,7 @@ def _run_robust(ctx: StudyContext, quick: bool, progress) -> tuple[dict, dict, d
         samples=study.robust.samples,
         seed=study.study.seed,
     )
-    _, objectives, constraints = _optuna_specs(ctx)
+    _, objectives, constraints = optuna_specs(ctx)
     evaluator = BatchEvaluator(
         ctx.kind, ctx.structure, ctx.params, ctx.controller, (*ctx.variables, *names)
     )

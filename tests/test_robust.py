@@ -180,6 +180,30 @@ def test_shipped_robust_study_beats_the_nominal_optimums_worst_case(tmp_path):
         nominal["nominal_usable_" + key] - robust["nominal_usable_" + key]
     )
 
+    # reading the usage limits at the guaranteed bandwidth t is enough: on every sample the
+    # 1 cm sine stays within them at every frequency up to t (python-control, one at a time,
+    # on the worst-flow samples would say the same; here the batched path on a dense grid)
+    from swashlab.design.study_run import StudyContext, optuna_specs
+
+    ctx = StudyContext(study)
+    names, samples = sample_set(
+        ctx.params,
+        study.robust.box(ctx.params),
+        vertices=True,
+        samples=study.robust.samples,
+        seed=study.study.seed,
+    )
+    batch = BatchEvaluator(
+        ctx.kind, ctx.structure, ctx.params, ctx.controller, (*ctx.variables, *names)
+    )
+    _, _, constraints = optuna_specs(ctx)
+    usage = [c for c in constraints if c.key.startswith("sine.")]
+    t = robust["worst_" + key]
+    grid = np.linspace(0.05, t, 60)
+    rows = np.array([[*robust["variables"].values(), *sample] for sample in samples for _ in grid])
+    used = batch.usage(rows, np.tile(grid, len(samples)))
+    assert max(float(np.max(used[c.key] / c.max)) for c in usage) <= 1 + 1e-6
+
     # a sweep of this design reads the usage limits at the same guaranteed bandwidth
     from swashlab.design.sweep import load_sweep
 
