@@ -226,11 +226,12 @@ def plant_systems(
         "swashplate_damping",
     ):
         p[names.index(name)] *= rng.uniform(0.7, 1.3, n_samples)
-    from swashlab.design.batch import _patterns, _stack
+    from swashlab.design.batch import sparsity_patterns, stack_sparse
 
     mapped = model.abcd.map(n_samples)(p)
     a, b, c, d = (
-        _stack(m, n_samples, pat) for m, pat in zip(mapped, _patterns(model.abcd), strict=True)
+        stack_sparse(m, n_samples, pat)
+        for m, pat in zip(mapped, sparsity_patterns(model.abcd), strict=True)
     )
     o = [s.name for s in model.outputs].index("x_R")
     i = [s.name for s in model.inputs].index("x_i")

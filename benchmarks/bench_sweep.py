@@ -29,7 +29,13 @@ from pathlib import Path
 import numpy as np
 
 from swashlab.design.batch import BatchEvaluator
-from swashlab.design.sweep import SweepEvaluator, _scale, load_sweep, run_sweep, sample_unit
+from swashlab.design.sweep import (
+    SweepEvaluator,
+    load_sweep,
+    run_sweep,
+    sample_unit,
+    scale_unit,
+)
 
 SWEEP = Path(__file__).resolve().parent.parent / "studies" / "robust-sweep.toml"
 
@@ -51,7 +57,7 @@ def compare_matrices(sweep, n: int) -> None:
     d = sweep.design
     batch = BatchEvaluator(d.kind, d.structure, d.params, d.controller, sweep.variables)
     u = next(sample_unit("sobol", len(sweep.variables), n, seed=1, chunk=n))
-    values = _scale(u, sweep.low, sweep.high)
+    values = scale_unit(u, sweep.low, sweep.high)
     p = batch.parameter_matrix(values)
     serial = [m.abcd.map(n) for m in (batch.model, batch.broken)]
     threaded = [m.abcd.map(n, "thread", 2) for m in (batch.model, batch.broken)]
@@ -79,7 +85,7 @@ def time_batch(sweep, n: int) -> None:
     d = sweep.design
     batch = BatchEvaluator(d.kind, d.structure, d.params, d.controller, sweep.variables)
     u = next(sample_unit("sobol", len(sweep.variables), n, seed=2, chunk=n))
-    values = _scale(u, sweep.low, sweep.high)
+    values = scale_unit(u, sweep.low, sweep.high)
     t = time.perf_counter()
     batch.evaluate(values)
     seconds = time.perf_counter() - t

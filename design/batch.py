@@ -31,7 +31,7 @@ from .batch_metrics import batch_frequency_metrics
 from .controller import ControllerParameters, ControllerStructure
 from .modal import direct_response, phase_margins_from_t
 
-__all__ = ["BatchEvaluator"]
+__all__ = ["BatchEvaluator", "value_matrix", "variable_index"]
 
 L_PER_MIN = 6e4
 USAGE = {
@@ -43,7 +43,9 @@ USAGE = {
 }
 
 
-def _stack(matrix, n_samples: int, pattern: tuple[np.ndarray, np.ndarray, tuple]) -> np.ndarray:
+def stack_sparse(
+    matrix, n_samples: int, pattern: tuple[np.ndarray, np.ndarray, tuple]
+) -> np.ndarray:
     """casadi's map horzcats the N results: (r, N·c) sparse -> (N, r, c) dense.
 
     Reading the nonzeros and scattering them by the single function's sparsity pattern is
@@ -55,7 +57,8 @@ def _stack(matrix, n_samples: int, pattern: tuple[np.ndarray, np.ndarray, tuple]
     return out
 
 
-def _patterns(function) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
+def sparsity_patterns(function) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
+    """(rows, cols, shape) of every output of a casadi Function, for :func:`stack_sparse`."""
     patterns = []
     for i in range(function.n_out()):
         sparsity = function.sparsity_out(i)
@@ -98,6 +101,27 @@ class _Modal:
         return g if w.ndim == 2 else g[:, 0]
 
 
+def variable_index(parameter_names: Sequence[str], variables: Sequence[str]) -> np.ndarray:
+    """Positions of ``variables`` in a model's parameter vector; names the first unknown one."""
+    unknown = [v for v in variables if v not in parameter_names]
+    if unknown:
+        raise ValueError(f"design variable {unknown[0]}: not a parameter of the model")
+    return np.array([list(parameter_names).index(v) for v in variables], dtype=int)
+
+
+def value_matrix(values: np.ndarray, variables: Sequence[str]) -> np.ndarray:
+    """``values`` as a finite (N, len(variables)) float array, or a ValueError saying why."""
+    values = np.atleast_2d(np.asarray(values, dtype=float))
+    if values.shape[1] != len(variables):
+        raise ValueError(
+            f"values: expected {len(variables)} columns ({', '.join(variables)}),"
+            f" got {values.shape[1]}"
+        )
+    if not np.all(np.isfinite(values)):
+        raise ValueError("values: must be finite")
+    return values
+
+
 class BatchEvaluator:
     """Evaluate designs that differ in ``variables`` (plant or controller parameter names).
 
@@ -118,12 +142,8 @@ class BatchEvaluator:
         self.kind = kind
         self.model = controlled_linear_model(kind, structure)
         self.broken = controlled_linear_model(kind, structure, break_at_valve=True)
-        names = self.model.parameter_names
-        unknown = [v for v in variables if v not in names]
-        if unknown:
-            raise ValueError(f"design variable {unknown[0]}: not a parameter of the model")
         self.variables = tuple(variables)
-        self.index = np.array([names.index(v) for v in variables], dtype=int)
+        self.index = variable_index(self.model.parameter_names, variables)
         self.base = self.model.parameter_vector(params, controller.vector())
         self.outputs = ("x_p",) if kind == "1mass" else ("x_p", "x_R")
         self.rotor_output = self.outputs[-1]
@@ -131,14 +151,7 @@ class BatchEvaluator:
         self._patterns: dict[int, list] = {}
 
     def parameter_matrix(self, values: np.ndarray) -> np.ndarray:
-        values = np.atleast_2d(np.asarray(values, dtype=float))
-        if values.shape[1] != len(self.variables):
-            raise ValueError(
-                f"values: expected {len(self.variables)} columns ({', '.join(self.variables)}),"
-                f" got {values.shape[1]}"
-            )
-        if not np.all(np.isfinite(values)):
-            raise ValueError("values: must be finite")
+        values = value_matrix(values, self.variables)
         p = np.repeat(self.base[:, None], values.shape[0], axis=1)
         p[self.index, :] = values.T
         return p
@@ -148,8 +161,10 @@ class BatchEvaluator:
         key = (id(model), n)
         if key not in self._maps:
             self._maps[key] = model.abcd.map(n)
-        patterns = self._patterns.setdefault(id(model), _patterns(model.abcd))
-        return [_stack(m, n, pat) for m, pat in zip(self._maps[key](p), patterns, strict=True)]
+        patterns = self._patterns.setdefault(id(model), sparsity_patterns(model.abcd))
+        return [
+            stack_sparse(m, n, pat) for m, pat in zip(self._maps[key](p), patterns, strict=True)
+        ]
 
     def evaluate(
         self,

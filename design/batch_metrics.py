@@ -104,17 +104,27 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
 __all__ = [
+    "KAPPA_MAX",
+    "STABILITY_RTOL",
     "FrequencyMetrics",
     "SystemFrequencyMetrics",
     "batch_frequency_metrics",
+    "batched_inverse",
+    "certified_fast_path",
+    "dc_gain_direct",
+    "empty_channel_metrics",
     "frequency_metrics",
+    "frobenius_norms",
+    "robust_sample",
 ]
 
 _TWO_PI = 2.0 * np.pi
 _EPS = np.finfo(float).eps
 _SLACK = 64.0 * _EPS
-_STABILITY_RTOL = 1e-8  # stable iff max Re λ < −rtol·max|λ| (as swashlab.design.metrics)
-_KAPPA_MAX = 1e6  # eigenvector condition number above which the robust path is used
+STABILITY_RTOL = 1e-8
+"""Stable iff max Re λ < −rtol·max|λ| (as :mod:`swashlab.design.metrics`)."""
+KAPPA_MAX = 1e6
+"""Eigenvector condition number above which a sample takes the robust path."""
 _TINY_REL = 1e-10  # variation bound below which an interval cannot hide a peak that matters
 _PEAK_RANGE = 3.0  # peaks are searched for over 0 < ω <= _PEAK_RANGE * max|λ_k|
 _MAX_ROUNDS = 60  # bisection rounds before a sample goes to the robust path
@@ -207,6 +217,16 @@ class SystemFrequencyMetrics:
 # --------------------------------------------------------------------------------------------
 
 
+def empty_channel_metrics(n: int) -> dict[str, np.ndarray]:
+    """The channel metrics of ``n`` samples before any is computed: nan, and no peak."""
+    out = {
+        k: np.full(n, np.nan)
+        for k in ("dc_gain", "bandwidth_hz", "upper_bandwidth_hz", "peak_db", "peak_hz")
+    }
+    out["has_peak"] = np.zeros(n, dtype=bool)
+    return out
+
+
 def batch_frequency_metrics(
     A: ArrayLike,
     B: ArrayLike,
@@ -262,12 +282,7 @@ def batch_frequency_metrics(
 
     N = A_.shape[0]
     out = {
-        "dc_gain": np.full(N, np.nan),
-        "bandwidth_hz": np.full(N, np.nan),
-        "upper_bandwidth_hz": np.full(N, np.nan),
-        "peak_db": np.full(N, np.nan),
-        "peak_hz": np.full(N, np.nan),
-        "has_peak": np.zeros(N, dtype=bool),
+        **empty_channel_metrics(N),
         "stable": np.zeros(N, dtype=bool),
         "max_real_pole": np.full(N, np.nan),
         "fallback": np.zeros(N, dtype=bool),
@@ -394,42 +409,42 @@ def _chunk_metrics(
         return res
     lam, V = np.linalg.eig(A)
     max_re = lam.real.max(axis=1)
-    stable = max_re < -_STABILITY_RTOL * np.abs(lam).max(axis=1)
+    stable = max_re < -STABILITY_RTOL * np.abs(lam).max(axis=1)
     res["max_real_pole"] = max_re
     res["stable"] = stable
 
-    Vinv, good = _batched_inverse(V)
+    Vinv, good = batched_inverse(V)
     kappa = np.full(N, np.inf)
-    kappa[good] = _frobenius(V[good]) * _frobenius(Vinv[good]) / n
-    modal_ok = good & (kappa <= _KAPPA_MAX)
+    kappa[good] = frobenius_norms(V[good]) * frobenius_norms(Vinv[good]) / n
+    modal_ok = good & (kappa <= KAPPA_MAX)
 
     # unstable samples: algebraic DC gain only
     for i in np.flatnonzero(~stable):
-        res["dc_gain"][i] = _dc_gain_direct(A[i], B[i], C[i], D[i])
+        res["dc_gain"][i] = dc_gain_direct(A[i], B[i], C[i], D[i])
 
     fast = np.flatnonzero(stable & modal_ok)
     robust = list(np.flatnonzero(stable & ~modal_ok))
     if fast.size:
         r = np.einsum("ki,kij->kj", C[fast], V[fast]) * np.einsum("kij,kj->ki", Vinv[fast], B[fast])
-        fres, failed = _fast_path(lam[fast], r, D[fast], level_sq)
+        fres, failed = certified_fast_path(lam[fast], r, D[fast], level_sq)
         for key, val in fres.items():
             res[key][fast] = val
         robust.extend(fast[failed].tolist())
     for i in robust:
-        one = _robust_sample(A[i], B[i], C[i], float(D[i]), level_sq)
+        one = robust_sample(A[i], B[i], C[i], float(D[i]), level_sq)
         for key, val in one.items():
             res[key][i] = val
         res["fallback"][i] = True
     return res
 
 
-def _frobenius(M: NDArray[np.complex128]) -> NDArray[np.float64]:
+def frobenius_norms(M: NDArray[np.complex128]) -> NDArray[np.float64]:
     """Frobenius norm of each complex matrix of a stack."""
     flat = M.reshape(M.shape[0], -1).view(np.float64)
     return np.sqrt(np.einsum("ki,ki->k", flat, flat))
 
 
-def _batched_inverse(V: NDArray[np.complex128]) -> tuple[NDArray[np.complex128], NDArray]:
+def batched_inverse(V: NDArray[np.complex128]) -> tuple[NDArray[np.complex128], NDArray]:
     """Inverse of each matrix of a stack; ``good`` is False where a matrix is singular."""
     good = np.ones(V.shape[0], dtype=bool)
     try:
@@ -444,7 +459,7 @@ def _batched_inverse(V: NDArray[np.complex128]) -> tuple[NDArray[np.complex128],
         return Vinv, good
 
 
-def _dc_gain_direct(
+def dc_gain_direct(
     A: NDArray[np.float64], B: NDArray[np.float64], C: NDArray[np.float64], D: float
 ) -> float:
     """``D − C A⁻¹ B`` by a direct solve (``nan`` when A is singular)."""
@@ -472,13 +487,19 @@ class _Model:
         return _Model(self.mu[idx], self.c[idx], self.absc[idx], self.d2[idx])
 
 
-def _fast_path(
+def certified_fast_path(
     lam: NDArray[np.complex128],
     r: NDArray[np.complex128],
     D: NDArray[np.float64],
     level_sq: float,
 ) -> tuple[dict[str, NDArray], NDArray[np.bool_]]:
-    """Certified metrics from poles ``lam (K, n)`` and residues ``r (K, n)``."""
+    """Certified metrics from poles ``lam (K, n)`` and residues ``r (K, n)``.
+
+    The modal fast path of :func:`batch_frequency_metrics` for stable samples whose
+    eigenvectors are well conditioned; ``failed`` marks samples it could not certify, which
+    belong to :func:`robust_sample`. Public so that callers sharing one eigen-decomposition
+    (the sweep engine) get identical numbers.
+    """
     K = lam.shape[0]
     dc = D - np.sum(r / lam, axis=1).real
     dc_scale = np.abs(D) + np.sum(np.abs(r / lam), axis=1)
@@ -958,7 +979,7 @@ def _bisect_point(lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[n
 # --------------------------------------------------------------------------------------------
 
 
-def _robust_sample(
+def robust_sample(
     A: NDArray[np.float64],
     B: NDArray[np.float64],
     C: NDArray[np.float64],

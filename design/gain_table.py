@@ -48,6 +48,7 @@ from .controller import ControllerParameters, ControllerStructure, controller_pa
 from .evaluation import Design, Evaluation, evaluate
 from .optimize_ipopt import BandwidthProblem, IpoptResult, solve_bandwidth
 from .records import to_jsonable
+from .schema_errors import FieldIssue
 from .study import METRICS, Study, StudyError, read_toml
 from .study_run import (
     RESULT_FILE,
@@ -110,12 +111,6 @@ _HEADER_RE = re.compile(r"#\s*([A-Za-z0-9_]+(?:\.[A-Za-z0-9_]+)?):\s?(.*)")
 # --------------------------------------------------------------------------------------------
 
 
-class _Issue(ValueError):
-    def __init__(self, loc: tuple[str | int, ...], message: str) -> None:
-        super().__init__(message)
-        self.loc = loc
-
-
 class Schedule(BaseModel):
     """``[schedule]``: the plant parameter the gains are scheduled on, and its grid."""
 
@@ -141,7 +136,7 @@ class Schedule(BaseModel):
     def _increasing(cls, values: tuple[float, ...]) -> tuple[float, ...]:
         for i in range(1, len(values)):
             if not values[i] > values[i - 1]:
-                raise _Issue(
+                raise FieldIssue(
                     (i,),
                     f"must be strictly increasing: {values[i]!r} after values[{i - 1}] = "
                     f"{values[i - 1]!r}",
@@ -167,7 +162,7 @@ def _schedule_error(source: str, error: Mapping[str, Any]) -> StudyError:
     text = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
     if kind == "value_error":
         exc = ctx.get("error")
-        loc, message = (loc + exc.loc if isinstance(exc, _Issue) else loc), str(exc)
+        loc, message = (loc + exc.loc if isinstance(exc, FieldIssue) else loc), str(exc)
     elif kind == "extra_forbidden":
         message = f"unknown key; expected one of {', '.join(Schedule.model_fields)}"
     elif kind == "missing":

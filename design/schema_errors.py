@@ -15,8 +15,11 @@ from __future__ import annotations
 
 import difflib
 import re
+import typing
 from collections.abc import Callable, Mapping
 from typing import Any
+
+from pydantic import BaseModel
 
 from .controller import ControllerStructure
 
@@ -28,6 +31,8 @@ __all__ = [
     "error_message",
     "parameter_message",
     "short",
+    "table_at",
+    "table_keys",
     "unknown_choice",
 ]
 
@@ -145,3 +150,31 @@ def error_message(error: Mapping[str, Any]) -> tuple[Loc, str]:
         return loc, f"must be {op} {bound}, got {short(value)}"
     message = str(error["msg"])
     return loc, message[:1].lower() + message[1:]
+
+
+def table_keys(cls: type[BaseModel]) -> list[str]:
+    """The keys a table accepts, as written in the file (aliases where they exist)."""
+    return [f.alias or n for n, f in cls.model_fields.items()]
+
+
+def table_at(root: type[BaseModel], loc: Loc) -> type[BaseModel] | None:
+    """The table model that ``loc`` (a pydantic error location) points into, if any."""
+    cls: type[BaseModel] | None = root
+    for part in loc:
+        if isinstance(part, int) or cls is None:
+            continue
+        fields = {(f.alias or n): f for n, f in cls.model_fields.items()}
+        if part not in fields:
+            return None
+        cls = _table_in(fields[part].annotation)
+    return cls
+
+
+def _table_in(annotation: Any) -> type[BaseModel] | None:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in typing.get_args(annotation):
+        found = _table_in(arg)
+        if found is not None:
+            return found
+    return None

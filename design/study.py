@@ -37,6 +37,7 @@ from typing import Annotated, Any, Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -59,6 +60,8 @@ from .schema_errors import (
     error_message,
     parameter_message,
     short,
+    table_at,
+    table_keys,
     unknown_choice,
 )
 
@@ -73,6 +76,8 @@ __all__ = [
     "Objective",
     "Optimizer",
     "PlantModel",
+    "ResultsFolder",
+    "ResultsName",
     "Structure",
     "Study",
     "StudyError",
@@ -196,42 +201,15 @@ class StudyError(ValueError):
         super().__init__(where + self.problem)
 
 
-def _model_at(loc: tuple[str | int, ...]) -> type[BaseModel] | None:
-    """The table model a loc points into (following field aliases), if any."""
-    cls: type[BaseModel] | None = Study
-    for part in loc:
-        if isinstance(part, int) or cls is None:
-            continue
-        fields = {(f.alias or n): f for n, f in cls.model_fields.items()}
-        if part not in fields:
-            return None
-        cls = _model_in(fields[part].annotation)
-    return cls
-
-
-def _model_in(annotation: Any) -> type[BaseModel] | None:
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return annotation
-    for arg in typing.get_args(annotation):
-        found = _model_in(arg)
-        if found is not None:
-            return found
-    return None
-
-
-def _keys(cls: type[BaseModel]) -> list[str]:
-    return [f.alias or n for n, f in cls.model_fields.items()]
-
-
 def _human(error: Mapping[str, Any]) -> tuple[tuple[str | int, ...], str]:
     """(loc, short message) of one pydantic error; names the study's tables and keys."""
     loc, kind = tuple(error["loc"]), error["type"]
-    if kind == "missing" and len(loc) == 1 and _model_at(loc) is not None:
+    if kind == "missing" and len(loc) == 1 and table_at(Study, loc) is not None:
         return loc, f"missing (the [{loc[-1]}] table is required)"
     if kind == "extra_forbidden":
-        table = _model_at(loc[:-1])
+        table = table_at(Study, loc[:-1])
         if table is not None:
-            return loc, f"unknown key; expected one of {', '.join(_keys(table))}"
+            return loc, f"unknown key; expected one of {', '.join(table_keys(table))}"
     return error_message(error)
 
 
@@ -276,24 +254,20 @@ def check_results(value: str | None) -> str | None:
     return value
 
 
+ResultsName = Annotated[str, AfterValidator(check_name)]
+"""A study or sweep name (it names the results folder)."""
+ResultsFolder = Annotated[str | None, AfterValidator(check_results)]
+"""A results folder, relative to the file's folder; None for results/<name>."""
+
+
 class StudyInfo(_Table):
     """``[study]``: what the experiment is called, why, its seed, and where results go."""
 
-    name: str
+    name: ResultsName
     description: str = ""
     seed: Annotated[int, Field(ge=0)]
-    results: str | None = None
+    results: ResultsFolder = None
     storage: str = ""
-
-    @field_validator("name")
-    @classmethod
-    def _name(cls, value: str) -> str:
-        return check_name(value)
-
-    @field_validator("results")
-    @classmethod
-    def _results(cls, value: str | None) -> str | None:
-        return check_results(value)
 
     @field_validator("storage")
     @classmethod

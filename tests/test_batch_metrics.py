@@ -380,7 +380,7 @@ def test_robust_path_agrees_with_the_certified_path(monkeypatch: pytest.MonkeyPa
     rng = np.random.default_rng(5)
     A, B, C, D = _stack([_random_modal(rng, 7) for _ in range(6)])
     fast = batch_frequency_metrics(A, B, C, D)
-    monkeypatch.setattr(bm, "_KAPPA_MAX", 0.0)  # every sample to the robust path
+    monkeypatch.setattr(bm, "KAPPA_MAX", 0.0)  # every sample to the robust path
     slow = batch_frequency_metrics(A, B, C, D)
     assert slow.fallback.all() and not fast.fallback.any()
     np.testing.assert_array_equal(slow.has_peak, fast.has_peak)

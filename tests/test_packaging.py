@@ -20,6 +20,7 @@ def test_wheel_installs_everything_under_swashlab(tmp_path):
     top = {n.split("/")[0] for n in names}
     assert top <= {"swashlab", *(t for t in top if t.endswith(".dist-info"))}, top
     assert "swashlab/models/plants.py" in names and "swashlab/design/cli/__init__.py" in names
+    assert "swashlab/design/sweep/__init__.py" in names and "swashlab/design/sweep/run.py" in names
     entry = next(n for n in names if n.endswith("entry_points.txt"))
     assert "swashlab = swashlab.design.cli:main" in zipfile.ZipFile(wheel).read(entry).decode()
 

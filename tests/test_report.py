@@ -308,7 +308,7 @@ def test_failure_leaves_no_report_and_no_temp_folder(records, written, tmp_path,
     def boom(*args, **kwargs):
         raise RuntimeError("plotting failed")
 
-    monkeypatch.setattr(report, "_history_figure", boom)  # after bode.png is written
+    monkeypatch.setattr(report.writer, "history_figure", boom)  # after bode.png is written
     out = tmp_path / "new" / "report"
     with pytest.raises(RuntimeError, match="plotting failed"):
         write_report([records["tpe"]], out)

@@ -472,7 +472,7 @@ def test_design_from_a_gain_table_row(tmp_path):
 def test_usage_frequency_reads_the_limits_at_one_promised_frequency(tmp_path, engine):
     # A robust design promises one bandwidth everywhere: with usage_frequency_hz every sample's
     # 1 cm sine is at that frequency — each row equals evaluate(..., usage_frequency_hz=f).
-    from swashlab.design.sweep import _Engine
+    from swashlab.design.sweep import Engine
 
     sweep = load_sweep(write(tmp_path, sweep_text(samples=16, extra="usage_frequency_hz = 2.5")))
     assert sweep.usage_frequency_hz == 2.5
@@ -481,7 +481,7 @@ def test_usage_frequency_reads_the_limits_at_one_promised_frequency(tmp_path, en
         for v in sweep.low + np.linspace(0, 1, 5)[:, None] * (sweep.high - sweep.low)
     ]
     values = np.array([[r[n] for n in sweep.variables] for r in rows])
-    out = _Engine(sweep, engine)(values)
+    out = Engine(sweep, engine)(values)
     for i, row in enumerate(rows):
         own = evaluate(design_at(sweep, row))
         ev = evaluate(design_at(sweep, row), usage_frequency_hz=2.5)

@@ -62,9 +62,9 @@ def _run(args: argparse.Namespace) -> int:
         ]
         if given:
             raise ValueError(f"--table: the table fixes the design; drop {given[0]}")
-        from .gaintable import _import
+        from .gaintable import import_table
 
-        return _import(argparse.Namespace(table=args.table, at=args.at, json=args.json))
+        return import_table(argparse.Namespace(table=args.table, at=args.at, json=args.json))
     if args.kind is None:
         raise ValueError("evaluate: give KIND (2mass or 3mass), or --table FILE")
     if args.at is not None:

@@ -58,7 +58,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="evaluate the design linearly interpolated at this scheduling value",
     )
     imp.add_argument("--json", action="store_true", help="machine-readable output")
-    imp.set_defaults(run=_import)
+    imp.set_defaults(run=import_table)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -117,7 +117,8 @@ def _export(args: argparse.Namespace) -> int:
     return 0
 
 
-def _import(args: argparse.Namespace) -> int:
+def import_table(args: argparse.Namespace) -> int:
+    """``gaintable import``: re-evaluate a table's rows, or one interpolated design (--at)."""
     from swashlab.design.gain_table import interpolate, load_table, reevaluate
 
     data = load_table(args.table)

@@ -1,0 +1,143 @@
+"""The designs a report compares: each record's best design and the thesis strategies.
+
+One :class:`Entry` per design carries its flat metrics, so the tables, the Bode figure and the
+Pareto plot all read the same numbers.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from swashlab.models import PlantParameters
+
+from ..controller import ControllerParameters, ControllerStructure
+from ..evaluation import Design, evaluate
+from ..strategies import Strategy, strategies
+from ..study_run import design_from_dict
+from .reading import (
+    flat_metrics,
+    normalise,
+    num,
+    record_name,
+    record_study,
+    rotor_output,
+    strategy_label,
+)
+
+__all__ = ["Entry", "best_entries", "thesis_strategy_entries"]
+
+
+_STRATEGY_FIELDS = {  # thesis-strategy row key -> key of the flat metrics
+    "bandwidth_hz": "{out}.bandwidth_hz",
+    "upper_bandwidth_hz": "{out}.upper_bandwidth_hz",
+    "peak_db": "{out}.peak_db",
+    "peak_hz": "{out}.peak_hz",
+    "cylinder_bandwidth_hz": "x_p.bandwidth_hz",
+    "phase_margin_deg": "phase_margin_deg",
+}
+
+
+@dataclass
+class Entry:
+    """One design of the comparison table."""
+
+    label: str
+    kind: str  # "best" | "uncontrolled" | "strategy"
+    record: str
+    metrics: dict[str, float | bool | None]
+    row: dict | None = None
+    strategy: Strategy | None = None
+    design: Design | None = None
+    short: str = ""  # the Bode legend's label
+
+
+def thesis_strategy_entries(record: dict) -> list[Entry]:
+    """The thesis strategies of ``record`` (or the uncontrolled FCA alone when it has none).
+
+    The numbers stored in the record's rows are used as they are; the metrics a row doesn't
+    store (phase at 10 Hz, step response, gain margin, usage) are re-evaluated from the record's
+    parameters with the installed swashlab.
+    """
+    kind, params = record["model"], PlantParameters(**record["parameters"])
+    items = strategies(kind, params)
+    rows = record.get("thesis_strategies") or []
+    out = []
+    for i, s in enumerate(items):
+        row = next((r for r in rows if r["strategy"] == s.name and r.get("sca") == s.sca), None)
+        if rows and row is None:
+            continue
+        if not rows and i > 0:
+            break  # no strategies in the record: the uncontrolled FCA only
+        m = flat_metrics(_evaluated(s.design))
+        if row is not None:
+            m["stable"] = bool(row.get("stable"))
+            for key, target in _STRATEGY_FIELDS.items():
+                value = num(row.get(key))
+                if value is not None:
+                    m[target.format(out=rotor_output(record))] = value
+        baseline = s.f2_f1 == 0.0 and s.sca == "none"
+        label = (
+            "uncontrolled FCA (no control, f2/f1 = 0, no SCA)"
+            if baseline
+            else strategy_label(row or {"strategy": s.name, "f2_f1": s.f2_f1, "sca": s.sca})
+        )
+        short = "uncontrolled FCA" if baseline else f"f2/f1 = {s.f2_f1:g}, SCA {s.sca}"
+        out.append(
+            Entry(
+                label,
+                "uncontrolled" if baseline else "strategy",
+                record_name(record),
+                m,
+                row,
+                s,
+                s.design,
+                short,
+            )
+        )
+    out.sort(key=lambda e: e.kind != "uncontrolled")
+    return out
+
+
+@functools.lru_cache(maxsize=64)
+def _evaluated(design: Design) -> dict:
+    """``evaluate(design)`` as plain JSON (cached: strategies recur across reports)."""
+    return normalise(evaluate(design).to_dict())
+
+
+def best_entries(records: Sequence[dict]) -> list[Entry]:
+    out = []
+    for r in records:
+        best = r.get("best")
+        if not best:
+            continue
+        out.append(
+            Entry(
+                f"best: {record_name(r)} ({best.get('source', '?')})",
+                "best",
+                record_name(r),
+                flat_metrics(best.get("evaluation")),
+                None,
+                None,
+                _best_design(r),
+                f"best: {record_name(r)}",
+            )
+        )
+    return out
+
+
+def _best_design(record: dict) -> Design:
+    """The best design, from ``best.design`` or (older records) the record's parts."""
+    best = record["best"]
+    if best.get("design"):
+        return design_from_dict(best["design"])
+    values = best.get("variables") or {}
+    plant = {k: v for k, v in values.items() if k in PlantParameters.names()}
+    controller = {k: v for k, v in values.items() if k not in plant}
+    return Design(
+        record["model"],
+        PlantParameters(**{**record["parameters"], **plant}),
+        ControllerStructure(**record_study(record).get("structure", {})),
+        ControllerParameters(**{**record["controller"], **controller}),
+    )

@@ -1,0 +1,127 @@
+"""Streaming evaluated chunks to Parquet while keeping what the summary needs.
+
+Each chunk becomes one row group and is dropped; only the columns the percentiles,
+histograms and heatmap need, the counts and the worst cases stay in memory.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+from .constraints import constraint_rows, meets_constraints
+from .plots import HISTOGRAMS
+from .summary import SUMMARY_METRICS
+
+if TYPE_CHECKING:
+    from .spec import Sweep
+
+__all__ = ["Accumulator", "WorstCase", "parquet_schema"]
+
+
+class WorstCase:
+    """The extreme value of one metric over the stable drawn samples, and where it was."""
+
+    def __init__(self, key: str, mode: Literal["min", "max"]) -> None:
+        self.key, self.mode = key, mode
+        self.value, self.sample, self.parameters = math.nan, None, {}
+
+    def update(self, values, mask, params, first: int, names: Sequence[str]) -> None:
+        idx = np.flatnonzero(mask & ~np.isnan(values))
+        if not idx.size:
+            return
+        j = int(idx[np.argmin(values[idx]) if self.mode == "min" else np.argmax(values[idx])])
+        value = float(values[j])
+        if self.sample is None or (
+            value < self.value if self.mode == "min" else value > self.value
+        ):
+            self.value, self.sample = value, first + j
+            self.parameters = {n: float(params[j, k]) for k, n in enumerate(names)}
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"value": self.value, "sample": self.sample, "parameters": self.parameters}
+
+
+def parquet_schema(columns: Sequence[str], names: Sequence[str], precision: str):
+    """``samples.parquet``'s columns: sample, swept parameters (float64), metrics, verdict."""
+    import pyarrow as pa
+
+    real = pa.float32() if precision == "float32" else pa.float64()
+    fields = [pa.field("sample", pa.int64())]
+    fields += [pa.field(n, pa.float64()) for n in names]
+    for key in (*columns, "meets_constraints"):
+        boolean = key in ("stable", "meets_constraints") or key.endswith(".has_peak")
+        fields.append(pa.field(key, pa.bool_() if boolean else real))
+    return pa.schema(fields)
+
+
+class Accumulator:
+    """Streams evaluated chunks to the Parquet writer and keeps what the summary needs."""
+
+    def __init__(self, sweep: Sweep, columns, schema, real, n: int, hm, writer) -> None:
+        self.sweep, self.columns, self.schema, self.real, self.writer = (
+            sweep,
+            columns,
+            schema,
+            real,
+            writer,
+        )
+        self.names = sweep.variables
+        self.keep_keys = list(dict.fromkeys([*SUMMARY_METRICS, *(k for k, _ in HISTOGRAMS)]))
+        if hm is not None and hm[0] not in self.keep_keys:
+            self.keep_keys.append(hm[0])
+        self.kept = {k: np.empty(n) for k in self.keep_keys}
+        self.stable = np.empty(n, dtype=bool)
+        self.hm_params = {p: np.empty(n) for p in (hm[1:] if hm else ())}
+        self.worst = {
+            "min_bandwidth_hz": WorstCase("x_R.bandwidth_hz", "min"),
+            "max_peak_db": WorstCase("x_R.peak_db", "max"),
+            "min_phase_margin_deg": WorstCase("phase_margin_deg", "min"),
+        }
+        self.counts = {"stable": 0, "meets": 0}
+        self.each = [0] * len(sweep.constraints)
+        self.nominal: dict[str, Any] = {}
+        self.write_seconds = 0.0
+
+    def add(self, done: int, first: bool, m: int, values: np.ndarray, out) -> None:
+        import pyarrow as pa
+
+        meets, each = meets_constraints(self.sweep, out, values)
+        t = time.perf_counter()
+        rows = np.arange(done + (0 if first else 1), done + 1 + m)
+        arrays = [pa.array(rows, pa.int64())]
+        arrays += [pa.array(values[:, j]) for j in range(len(self.names))]
+        for key in self.columns:
+            v = np.asarray(out[key])
+            arrays.append(pa.array(v if v.dtype == bool else v.astype(self.real)))
+        arrays.append(pa.array(meets))
+        self.writer.write_batch(pa.RecordBatch.from_arrays(arrays, schema=self.schema))
+        self.write_seconds += time.perf_counter() - t
+        sl = slice(1, None) if first else slice(None)
+        if first:
+            self.nominal = {k: _py(out[k][0]) for k in self.columns}
+            self.nominal["meets_constraints"] = bool(meets[0])
+            self.nominal["constraints"] = constraint_rows(self.sweep, out, values, 0, each)
+        stable = np.asarray(out["stable"], dtype=bool)[sl]
+        for k in self.keep_keys:
+            self.kept[k][done : done + m] = np.asarray(out[k])[sl]
+        self.stable[done : done + m] = stable
+        for p in self.hm_params:
+            self.hm_params[p][done : done + m] = values[sl, self.names.index(p)]
+        for w in self.worst.values():
+            w.update(np.asarray(out[w.key], float)[sl], stable, values[sl], done + 1, self.names)
+        self.counts["stable"] += int(stable.sum())
+        self.counts["meets"] += int(meets[sl].sum())
+        for i, sat in enumerate(each):
+            self.each[i] += int(sat[sl].sum())
+
+
+def _py(value: Any) -> Any:
+    """A numpy scalar as a JSON-ready Python bool or float."""
+    if isinstance(value, np.bool_ | bool):
+        return bool(value)
+    return float(value)
