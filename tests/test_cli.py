@@ -105,3 +105,18 @@ def test_simulate_low_f_reports_pressures_within_supply():
     data = json.loads(run("model", "simulate", "LOW_F", "--duration", "10", "--json").stdout)
     assert data["P_A_range_pa"][1] < 20.7e6 and data["P_B_range_pa"][0] > 0.1e6
     assert data["simulated_phase_lag_deg"] == pytest.approx(data["measured_phase_lag_deg"], abs=0.5)
+
+
+def test_a_closed_pipe_ends_quietly():
+    # `swashlab ... | head -1`: the reader has left before anything is written; no traceback
+    # and no "Exception ignored" on stderr.
+    proc = subprocess.Popen(
+        [SWASHLAB, "model", "ss", "3mass", "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    proc.wait(timeout=120)
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    assert proc.returncode == 141
