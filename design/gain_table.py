@@ -47,7 +47,7 @@ from swashlab.models.parameters import PlantParameters, parameter_info, thesis
 from .controller import ControllerParameters, ControllerStructure, controller_parameter_info
 from .evaluation import Design, Evaluation, evaluate
 from .optimize_ipopt import BandwidthProblem, IpoptResult, solve_bandwidth
-from .records import to_jsonable
+from .records import from_jsonable, to_jsonable, write_json_atomic
 from .schema_errors import FieldIssue
 from .study import METRICS, Study, StudyError, read_toml
 from .study_run import (
@@ -56,12 +56,14 @@ from .study_run import (
     exact_metric,
     ipopt_problem,
     ipopt_start_record,
+    plan_fingerprint,
     provenance,
     screened_starts,
 )
 
 __all__ = [
     "EXPORT_FORMATS",
+    "PARTIAL_FILE",
     "REPRODUCE_RTOL",
     "TABLE_FILE",
     "Schedule",
@@ -71,12 +73,16 @@ __all__ = [
     "load_schedule",
     "load_table",
     "reevaluate",
+    "resumed_rows",
     "run_schedule",
     "table_from_result",
     "write_table",
 ]
 
 TABLE_FILE = "gain-table.json"
+PARTIAL_FILE = "gain-table.partial.json"
+"""The rows done so far, rewritten atomically after every operating point, so an interrupted
+``table run`` resumes at the next point (and gives the same table as an uninterrupted run)."""
 FORMAT = "swashlab-gain-table"
 FORMAT_VERSION = 1
 EXPORT_FORMATS = ("csv", "json", "mat")
@@ -590,8 +596,20 @@ def run_schedule(
         "seed": study.study.seed,
         "max_iter": study.optimizer.max_iter,
     }
-    rows, status, previous = [], [], None
+    partial = scheduled.table_path.with_name(PARTIAL_FILE)
+    plan = {
+        "plan": plan_fingerprint(study),
+        "schedule": schedule.to_dict(),
+        "quick": quick,
+        "starts": budget,
+        "max_iter": study.optimizer.max_iter,
+    }
+    rows, status = resumed_rows(partial, plan) if write else ([], [])
+    resumed = len(rows)
+    previous = [rows[-1][v["column"]] for v in table["variables"]] if rows else None
     for i, value in enumerate(schedule.values):
+        if i < resumed:
+            continue
         ctx = StudyContext(scheduled.point(value))
         problem = ipopt_problem(ctx)
         kind = "screened" if previous is None else "warm"
@@ -610,6 +628,8 @@ def run_schedule(
         rows.append(row)
         status.append({"value": value, "chosen": point.index, "starts": tried})
         previous = list(point.values)
+        if write:
+            write_json_atomic(partial, {**plan, "rows": rows, "status": status})
         if progress is not None:
             progress(i + 1, len(schedule.values), row)
     origin = provenance(study, quick)
@@ -626,9 +646,22 @@ def run_schedule(
     record = _record(table, origin, rows)
     record["optimizer_status"] = status
     record["seconds"] = time.perf_counter() - started
+    record["resumed_points"] = resumed
     if write:
         write_table(scheduled.table_path, record)
+        partial.unlink(missing_ok=True)
     return record
+
+
+def resumed_rows(partial: Path, plan: Mapping[str, Any]) -> tuple[list[dict], list[dict]]:
+    """The rows and statuses of an interrupted run of the same plan, else none."""
+    try:
+        data = json.loads(partial.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return [], []
+    if not isinstance(data, dict) or any(data.get(k) != v for k, v in to_jsonable(plan).items()):
+        return [], []  # another plan's rows: start over (the file is rewritten below)
+    return from_jsonable(list(data.get("rows", []))), from_jsonable(list(data.get("status", [])))
 
 
 # --------------------------------------------------------------------------------------------

@@ -11,7 +11,13 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["save_figure_atomic", "to_jsonable", "write_json_atomic", "write_text_atomic"]
+__all__ = [
+    "from_jsonable",
+    "save_figure_atomic",
+    "to_jsonable",
+    "write_json_atomic",
+    "write_text_atomic",
+]
 
 
 def to_jsonable(value: Any) -> Any:
@@ -28,6 +34,17 @@ def to_jsonable(value: Any) -> Any:
         return {"re": to_jsonable(value.real), "im": to_jsonable(value.imag)}
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
+    return value
+
+
+def from_jsonable(value: Any) -> Any:
+    """The inverse of :func:`to_jsonable` for floats: "nan", "inf", "-inf" back to numbers."""
+    if isinstance(value, dict):
+        return {k: from_jsonable(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [from_jsonable(v) for v in value]
+    if value in ("nan", "inf", "-inf"):
+        return float(value)
     return value
 
 

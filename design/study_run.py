@@ -58,6 +58,7 @@ __all__ = [
     "ipopt_problem",
     "load_result",
     "optuna_specs",
+    "plan_fingerprint",
     "provenance",
     "run_study",
     "screened_starts",

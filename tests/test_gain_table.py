@@ -345,3 +345,37 @@ def test_tampered_table_is_not_reproduced(scheduled, tmp_path):
     assert report["rows"][-1]["worst_column"] == "x_R_bandwidth_hz"
     assert math.isclose(report["max_relative_difference"], 1e-6, rel_tol=1e-3)
     assert cli("import", str(out)).returncode == 1
+
+
+def test_an_interrupted_run_resumes_at_the_next_point(scheduled, tmp_path):
+    # Interrupted after the first operating point (Ctrl-C in the progress callback), the run
+    # leaves that row in gain-table.partial.json; running again solves only the other points
+    # and gives the uninterrupted table (the fixture's, same file and seed).
+    _, printed, _ = scheduled
+    path = small_schedule(tmp_path)
+    partial = path.parent / "out" / gain_table.PARTIAL_FILE
+
+    def stop_after_first(done, total, row):
+        if done == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        gain_table.run_schedule(path, progress=stop_after_first)
+    assert not (path.parent / "out" / "gain-table.json").exists()
+    assert len(json.loads(partial.read_text())["rows"]) == 1
+
+    solved = []
+    record = gain_table.run_schedule(path, progress=lambda d, t, row: solved.append(d))
+    assert record["resumed_points"] == 1 and solved == [2, 3]
+    assert not partial.exists()
+    for got, want in zip(record["rows"], printed["rows"], strict=True):
+        assert got.keys() == want.keys()
+        for key, value in want.items():
+            if isinstance(value, float):
+                assert got[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+            else:
+                assert got[key] == value, key
+
+    # a partial file of another plan is not resumed
+    partial.write_text(json.dumps({"plan": {"formulation": "0"}, "rows": [{"x": 1}]}))
+    assert gain_table.resumed_rows(partial, {"plan": {"formulation": "2"}}) == ([], [])
