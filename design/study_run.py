@@ -618,6 +618,12 @@ def _run_robust(ctx: StudyContext, quick: bool, progress) -> tuple[dict, dict, d
     }
     if guaranteed:
         best["usable_bandwidth_hz"] = robust_record["robust_design"]["nominal_usable_" + key]
+    # a robust design is feasible when every constraint holds on every sample, not at nominal
+    best["feasible_at_nominal"] = best["feasible"]
+    violating = robust_record["robust_design"]["samples_violating_constraints"]
+    best["feasible"] = bool(best["feasible"] and violating == 0)
+    if violating:
+        best["source"] += f"; violates a constraint on {violating} of {samples.shape[0]} samples"
     if nominal_best:
         r, n = robust_record["robust_design"], robust_record["nominal_optimum"]
         robust_record["worst_case_gain"] = r["worst_" + key] - n["worst_" + key]

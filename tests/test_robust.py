@@ -214,3 +214,19 @@ def test_shipped_robust_study_beats_the_nominal_optimums_worst_case(tmp_path):
         encoding="utf-8",
     )
     assert load_sweep(sweep_file).usage_frequency_hz == pytest.approx(robust["worst_" + key])
+
+
+def test_optuna_only_robust_design_is_feasible_only_on_every_sample(tmp_path):
+    # method = optuna-tpe (no IPOPT exchange): the record's best design counts as feasible only
+    # when every constraint holds on every sample, whatever its nominal check says.
+    data = _study(tmp_path).to_dict()
+    data["optimizer"]["method"] = "optuna-tpe"
+    record = run_study(Study.from_dict(data), quick=True)
+    best, robust = record["best"], record["robust"]["robust_design"]
+    assert "feasible_at_nominal" in best
+    assert best["feasible"] == (
+        best["feasible_at_nominal"] and robust["samples_violating_constraints"] == 0
+    )
+    if robust["samples_violating_constraints"]:
+        assert "violates a constraint" in best["source"]
+        assert not any(r.get("dominated_by_best") for r in record.get("thesis_strategies", []))
