@@ -19,7 +19,7 @@ amplitudes from batched complex solves. :func:`evaluate_batch` agrees with
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -174,9 +174,13 @@ class BatchEvaluator:
         usage: bool = True,
         usage_amplitude_m: float = 0.01,
         phase_frequency_hz: float = 10.0,
+        usage_frequency_hz: Callable[[dict[str, np.ndarray]], np.ndarray] | None = None,
         chunk: int = 4096,
     ) -> dict[str, np.ndarray]:
         """Metrics of every row of ``values`` (N × len(variables)), as named arrays.
+
+        ``usage_frequency_hz`` maps a chunk's frequency metrics to the pilot sine's frequency
+        [Hz] per row (default: each row's rotor bandwidth); it sees one chunk at a time.
 
         Keys: ``stable``, ``max_real_pole``, ``<output>.<metric>`` for the frequency metrics of
         x_i -> x_p and x_R (``dc_gain``, ``bandwidth_hz``, ``upper_bandwidth_hz``, ``peak_db``,
@@ -187,13 +191,18 @@ class BatchEvaluator:
         values = np.atleast_2d(np.asarray(values, dtype=float))
         parts = [
             self._evaluate_chunk(
-                values[i : i + chunk], margins, usage, usage_amplitude_m, phase_frequency_hz
+                values[i : i + chunk],
+                margins,
+                usage,
+                usage_amplitude_m,
+                phase_frequency_hz,
+                usage_frequency_hz,
             )
             for i in range(0, values.shape[0], chunk)
         ]
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
-    def _evaluate_chunk(self, values, margins, usage, amplitude, phase_hz):
+    def _evaluate_chunk(self, values, margins, usage, amplitude, phase_hz, usage_hz=None):
         p = self.parameter_matrix(values)
         a, b, c, d = self._matrices(self.model, p)
         out_names = [s.name for s in self.model.outputs]
@@ -222,6 +231,8 @@ class BatchEvaluator:
             result[f"{output}.phase_deg"] = np.where(stable, phase, np.nan)
         if usage:
             f_b = result[f"{self.rotor_output}.bandwidth_hz"]
+            if usage_hz is not None:
+                f_b = np.asarray(usage_hz(result), dtype=float)
             result.update(self._usage(modal, b, c, d, stable & np.isfinite(f_b), f_b, amplitude))
         if margins:
             result["phase_margin_deg"] = self._phase_margin(p, modal, stable)

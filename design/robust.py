@@ -101,15 +101,17 @@ class RobustEvaluator:
         if self.usage_at == "each_sample":
             out = self.evaluator.evaluate(rows)
             return {k: v.reshape(n, s) for k, v in out.items()}
-        out = {k: v.reshape(n, s) for k, v in self.evaluator.evaluate(rows, usage=False).items()}
         rotor = f"{self.evaluator.rotor_output}.bandwidth_hz"
-        bandwidth = np.where(out["stable"], out[rotor], np.nan)
-        with warnings.catch_warnings():  # a design unstable on every sample: nan is right
-            warnings.simplefilter("ignore", RuntimeWarning)
-            guaranteed = np.nanmin(bandwidth, axis=1)
-        usage = self.evaluator.usage(rows, np.repeat(guaranteed, s))
-        out.update({k: np.where(out["stable"], v.reshape(n, s), np.nan) for k, v in usage.items()})
-        return out
+
+        def guaranteed(metrics: dict[str, np.ndarray]) -> np.ndarray:
+            bandwidth = np.where(metrics["stable"], metrics[rotor], np.nan).reshape(n, s)
+            with warnings.catch_warnings():  # a design unstable on every sample: nan is right
+                warnings.simplefilter("ignore", RuntimeWarning)
+                return np.repeat(np.nanmin(bandwidth, axis=1), s)
+
+        # one chunk, so that every design's samples are in it together
+        out = self.evaluator.evaluate(rows, usage_frequency_hz=guaranteed, chunk=rows.shape[0])
+        return {k: v.reshape(n, s) for k, v in out.items()}
 
     def evaluate(self, values: np.ndarray) -> dict[str, np.ndarray]:
         full = self.per_sample(values)
