@@ -26,6 +26,7 @@ from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
+from scipy.optimize import brentq
 from scipy.stats import qmc
 
 from swashlab.models import PlantParameters
@@ -165,23 +166,20 @@ def usable_bandwidth(
     if not (out["stable"][0] and math.isfinite(bandwidth)) or not usage:
         return bandwidth if out["stable"][0] else math.nan
 
-    def violated(f_hz: np.ndarray) -> np.ndarray:
+    def excess(f_hz: np.ndarray) -> np.ndarray:
         values = evaluator.usage(np.repeat(row, f_hz.size, axis=0), f_hz)
-        worst = np.max([c.violation(values[c.key]) for c in usage], axis=0)
-        return worst > tolerance
+        return np.max([c.violation(values[c.key]) for c in usage], axis=0) - tolerance
 
     f = np.geomspace(bandwidth * 1e-3, bandwidth, grid)
-    bad = violated(f)
+    bad = excess(f) > 0
     if not bad.any():
         return bandwidth
     first = int(np.argmax(bad))
     if first == 0:
         return 0.0
-    lo, hi = f[first - 1], f[first]
-    for _ in range(50):
-        mid = math.sqrt(lo * hi)
-        lo, hi = (lo, mid) if violated(np.array([mid]))[0] else (mid, hi)
-    return float(lo)
+    return float(
+        brentq(lambda x: excess(np.array([x]))[0], f[first - 1], f[first], xtol=1e-12, rtol=1e-12)
+    )
 
 
 def exchange_ipopt(
