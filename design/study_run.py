@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
+import hashlib
 import json
 import math
 import platform
@@ -256,8 +257,6 @@ def provenance(study: Study, quick: bool) -> dict:
 
 def plan_fingerprint(study: Study) -> dict[str, str]:
     """A short hash of each part of the problem, and the formulation's version."""
-    import hashlib
-
     data = study.to_dict()
     out = {"formulation": FORMULATION}
     for part in PLAN_PARTS:
