@@ -561,3 +561,167 @@ def test_bad_command_line_design_is_one_line_and_writes_nothing(tmp_path, settin
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and field in lines[0] and problem in lines[0], lines
     assert not (tmp_path / "results").exists()
+
+
+# --- resuming an interrupted sweep ------------------------------------------------------------
+
+RESUME_CHUNK = 256  # 2000 samples + the nominal: chunks of 257, 6 × 256 and 208 rows
+RESUME_ROWS = [257, *[256] * 6, 208]
+
+
+def _counted(monkeypatch) -> list:
+    """Record every chunk the engine evaluates (its values, in whatever order the threads take
+    them). The fast engine also reports a made-up number of fallbacks per chunk (rows % 5 + 1),
+    so that their total must survive an interruption too."""
+    from swashlab.design.sweep.engine import Engine
+
+    evaluated: list = []
+    evaluate, metrics = Engine.evaluate, SweepEvaluator.metrics
+
+    def counted(self, values):
+        evaluated.append(np.array(values))
+        return evaluate(self, values)
+
+    def metrics_with_fallbacks(self, m, values):
+        self._fell_back("robust_channel", values.shape[0] % 5 + 1)
+        return metrics(self, m, values)
+
+    monkeypatch.setattr(Engine, "evaluate", counted)
+    monkeypatch.setattr(SweepEvaluator, "metrics", metrics_with_fallbacks)
+    return evaluated
+
+
+def _interrupted_after(monkeypatch, chunks: int) -> None:
+    """Ctrl-C in the main thread as chunk number ``chunks`` (from 0) comes out of the engine."""
+    from swashlab.design.sweep import run as run_module
+
+    evaluated = run_module._evaluated
+
+    def interrupted(items, engine, threads):
+        for k, item in enumerate(evaluated(items, engine, threads)):
+            if k == chunks:
+                raise KeyboardInterrupt
+            yield item
+
+    _counted(monkeypatch)
+    monkeypatch.setattr(run_module, "_evaluated", interrupted)
+
+
+def _without_run(summary: dict) -> dict:
+    return {k: v for k, v in summary.items() if k not in ("timing", "provenance")}
+
+
+@pytest.mark.parametrize("threads, precision", [(1, "float32"), (2, "float32"), (1, "float64")])
+def test_an_interrupted_sweep_resumes_with_the_same_results(
+    tmp_path, monkeypatch, threads, precision
+):
+    text = sweep_text(samples=2000).replace('"float64"', f'"{precision}"')
+    sweep = load_sweep(write(tmp_path, text))
+    run = {"progress": False, "chunk": RESUME_CHUNK, "threads": threads}
+    with monkeypatch.context() as m:
+        whole = _counted(m)
+        reference = run_sweep(sweep, results_dir=tmp_path / "whole", **run)
+    assert sorted(len(v) for v in whole) == sorted(RESUME_ROWS)  # threads: any order
+    assert reference["timing"]["resumed_chunks"] == 0 and reference["timing"]["chunks"] == 8
+    assert reference["engine"]["fallback_samples"]["robust_channel"] == 19  # 3 + 6 × 2 + 4
+
+    folder = tmp_path / "resumed"
+    with monkeypatch.context() as m:
+        _interrupted_after(m, 3)
+        with pytest.raises(KeyboardInterrupt):
+            run_sweep(sweep, results_dir=folder, **run)
+    parts = folder / "samples.parts"
+    progress = json.loads((parts / "progress.json").read_text())
+    assert progress["chunks"] == 3 and progress["fingerprint"]["samples"] == 2000
+    assert sorted(p.name for p in parts.glob("part-*")) == [
+        f"part-{i:06d}.parquet" for i in range(3)
+    ]
+    assert not (folder / "samples.parquet").exists()
+
+    bars = []
+    import tqdm
+
+    class Bar(tqdm.tqdm):
+        def __init__(self, *args, **kwargs):
+            bars.append(kwargs)
+            super().__init__(*args, **kwargs, disable=True)
+
+    with monkeypatch.context() as m:
+        m.setattr(tqdm, "tqdm", Bar)
+        evaluated = _counted(m)
+        summary = run_sweep(sweep, results_dir=folder, **{**run, "progress": True})
+    # only chunks 3..7 were evaluated: samples 769..2000, each once; the bar started there
+    assert sorted(len(v) for v in evaluated) == sorted(RESUME_ROWS[3:])
+    table = pq.read_table(folder / "samples.parquet")
+    params = np.column_stack([table.column(n).to_numpy() for n in sweep.variables])
+    rows = sorted(map(tuple, np.vstack(evaluated)))
+    assert rows == sorted(map(tuple, params[769:])) and len(set(rows)) == 2001 - 769
+    assert bars[0]["initial"] == 769 and bars[0]["total"] == 2001
+    assert summary["timing"]["resumed_chunks"] == 3 and summary["timing"]["chunks"] == 8
+    assert summary["engine"]["fallback_samples"]["robust_channel"] == 19
+
+    expected = pq.read_table(tmp_path / "whole" / "samples.parquet")
+    assert table.schema.equals(expected.schema, check_metadata=True)
+    assert table.num_rows == 2001 and table.equals(expected)
+    assert pq.ParquetFile(folder / "samples.parquet").num_row_groups == 8
+    assert table.column("sample").to_pylist() == list(range(2001))
+    if precision == "float32":
+        assert str(table.schema.field("x_R.bandwidth_hz").type) == "float"
+    stored = json.loads((folder / "summary.json").read_text())
+    assert stored["timing"]["resumed_chunks"] == 3
+    reference_stored = json.loads((tmp_path / "whole" / "summary.json").read_text())
+    assert _without_run(stored) == _without_run(reference_stored)
+    assert stored["yield"]["count"] == int(np.sum(table.column("meets_constraints")[1:]))
+    assert 0 < stored["yield"]["count"] < 2000
+    assert not parts.exists() and not list(folder.glob("*.tmp"))
+
+
+def test_a_changed_sweep_does_not_reuse_the_stored_chunks(tmp_path, monkeypatch):
+    path = write(tmp_path, sweep_text(samples=2000))
+    folder = load_sweep(path).results_dir
+    run = {"progress": False, "chunk": RESUME_CHUNK}
+
+    def interrupted() -> None:
+        with monkeypatch.context() as m:
+            _interrupted_after(m, 3)
+            with pytest.raises(KeyboardInterrupt):
+                run_sweep(load_sweep(path), **run)
+        assert json.loads((folder / "samples.parts/progress.json").read_text())["chunks"] == 3
+
+    # another sample count: every chunk evaluated afresh
+    interrupted()
+    with monkeypatch.context() as m:
+        evaluated = _counted(m)
+        summary = run_sweep(load_sweep(path).with_samples(1500), **run)
+    assert sum(len(v) for v in evaluated) == 1501 and summary["timing"]["resumed_chunks"] == 0
+    assert pq.read_table(folder / "samples.parquet").num_rows == 1501
+    assert not (folder / "samples.parts").exists()
+
+    # a --set override (the same file, folder, count and chunks): nothing replayed either
+    interrupted()
+    changed = load_sweep(path, overrides={"K_ls": 0.5})
+    with monkeypatch.context() as m:
+        evaluated = _counted(m)
+        summary = run_sweep(changed, **run)
+    assert [len(v) for v in evaluated] == RESUME_ROWS and summary["timing"]["resumed_chunks"] == 0
+    with monkeypatch.context() as m:  # the same made-up fallbacks
+        _counted(m)
+        fresh = run_sweep(changed, results_dir=tmp_path / "fresh", **run)
+        plain = run_sweep(load_sweep(path), results_dir=tmp_path / "plain", **run)
+    assert _without_run(summary) == _without_run(fresh)
+    table = pq.read_table(folder / "samples.parquet")
+    assert table.equals(pq.read_table(tmp_path / "fresh" / "samples.parquet"))
+    assert summary["nominal"]["x_R.bandwidth_hz"] != plain["nominal"]["x_R.bandwidth_hz"]
+
+    # the same sweep with a damaged part: the parts before it are replayed, the rest evaluated
+    interrupted()
+    (folder / "samples.parts/part-000001.parquet").write_bytes(b"not parquet")
+    with monkeypatch.context() as m:
+        evaluated = _counted(m)
+        summary = run_sweep(load_sweep(path), **run)
+    assert [len(v) for v in evaluated] == RESUME_ROWS[1:]
+    assert summary["timing"]["resumed_chunks"] == 1
+    assert _without_run(summary) == _without_run(plain)
+    assert pq.read_table(folder / "samples.parquet").equals(
+        pq.read_table(tmp_path / "plain" / "samples.parquet")
+    )

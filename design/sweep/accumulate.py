@@ -1,14 +1,13 @@
-"""Streaming evaluated chunks to Parquet while keeping what the summary needs.
+"""Keeping what the summary needs from the evaluated chunks, and their Parquet rows.
 
-Each chunk becomes one row group and is dropped; only the columns the percentiles,
-histograms and heatmap need, the counts and the worst cases stay in memory.
+Each chunk's rows go to disk (:mod:`.checkpoint`) and are dropped; only the columns the
+percentiles, histograms and heatmap need, the counts and the worst cases stay in memory.
 """
 
 from __future__ import annotations
 
 import math
-import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
@@ -20,7 +19,7 @@ from .summary import SUMMARY_METRICS
 if TYPE_CHECKING:
     from .spec import Sweep
 
-__all__ = ["Accumulator", "WorstCase", "parquet_schema"]
+__all__ = ["Accumulator", "WorstCase", "parquet_schema", "record_batch"]
 
 
 class WorstCase:
@@ -59,17 +58,33 @@ def parquet_schema(columns: Sequence[str], names: Sequence[str], precision: str)
     return pa.schema(fields)
 
 
-class Accumulator:
-    """Streams evaluated chunks to the Parquet writer and keeps what the summary needs."""
+def record_batch(schema, columns: Mapping[str, np.ndarray]):
+    """One Parquet row group of ``schema`` from arrays by column name (floats cast to its type)."""
+    import pyarrow as pa
 
-    def __init__(self, sweep: Sweep, columns, schema, real, n: int, hm, writer) -> None:
-        self.sweep, self.columns, self.schema, self.real, self.writer = (
-            sweep,
-            columns,
-            schema,
-            real,
-            writer,
-        )
+    arrays = []
+    for field in schema:
+        v = np.asarray(columns[field.name])
+        if pa.types.is_floating(field.type):
+            v = v.astype(field.type.to_pandas_dtype(), copy=False)
+        arrays.append(pa.array(v))
+    return pa.RecordBatch.from_arrays(arrays, schema=schema)
+
+
+def chunk_columns(done: int, first: bool, m: int, names, values, out, meets) -> dict[str, Any]:
+    """A chunk's Parquet columns by name: sample numbers, parameters, metrics, verdicts."""
+    columns: dict[str, Any] = {"sample": np.arange(done + (0 if first else 1), done + 1 + m)}
+    columns.update({n: values[:, j] for j, n in enumerate(names)})
+    columns.update(out)
+    columns["meets_constraints"] = meets
+    return columns
+
+
+class Accumulator:
+    """Keeps what the summary needs from evaluated chunks (in order, each exactly once)."""
+
+    def __init__(self, sweep: Sweep, columns, n: int, hm) -> None:
+        self.sweep, self.columns = sweep, columns
         self.names = sweep.variables
         self.keep_keys = list(dict.fromkeys([*SUMMARY_METRICS, *(k for k, _ in HISTOGRAMS)]))
         if hm is not None and hm[0] not in self.keep_keys:
@@ -85,22 +100,11 @@ class Accumulator:
         self.counts = {"stable": 0, "meets": 0}
         self.each = [0] * len(sweep.constraints)
         self.nominal: dict[str, Any] = {}
-        self.write_seconds = 0.0
 
-    def add(self, done: int, first: bool, m: int, values: np.ndarray, out) -> None:
-        import pyarrow as pa
-
+    def add(self, done: int, first: bool, m: int, values: np.ndarray, out) -> np.ndarray:
+        """Take in one chunk (``m`` drawn samples after ``done``, plus the nominal row when
+        ``first``); returns its rows' ``meets_constraints``."""
         meets, each = meets_constraints(self.sweep, out, values)
-        t = time.perf_counter()
-        rows = np.arange(done + (0 if first else 1), done + 1 + m)
-        arrays = [pa.array(rows, pa.int64())]
-        arrays += [pa.array(values[:, j]) for j in range(len(self.names))]
-        for key in self.columns:
-            v = np.asarray(out[key])
-            arrays.append(pa.array(v if v.dtype == bool else v.astype(self.real)))
-        arrays.append(pa.array(meets))
-        self.writer.write_batch(pa.RecordBatch.from_arrays(arrays, schema=self.schema))
-        self.write_seconds += time.perf_counter() - t
         sl = slice(1, None) if first else slice(None)
         if first:
             self.nominal = {k: _py(out[k][0]) for k in self.columns}
@@ -118,6 +122,7 @@ class Accumulator:
         self.counts["meets"] += int(meets[sl].sum())
         for i, sat in enumerate(each):
             self.each[i] += int(sat[sl].sum())
+        return meets
 
 
 def _py(value: Any) -> Any:

@@ -86,8 +86,14 @@ class Engine:
         self.seconds = {"matrices": 0.0, "metrics": 0.0}
 
     def __call__(self, values: np.ndarray) -> dict[str, np.ndarray]:
+        return self.evaluate(values)[0]
+
+    def evaluate(self, values: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+        """The metric arrays and this call's own fallback counts (safe with threads)."""
+        fallbacks: dict[str, int] = {}
         if self.kind == "fast":
             out = self.fast.evaluate(values, chunk=values.shape[0])
+            fallbacks = self.fast.last_fallbacks
             self.seconds = dict(self.fast.seconds)
         else:
             t = time.perf_counter()
@@ -99,4 +105,4 @@ class Engine:
         missing = [k for k in self.columns if k not in out]
         if missing:
             raise RuntimeError(f"engine {self.kind} did not compute {missing[0]}")
-        return out
+        return out, fallbacks

@@ -89,6 +89,7 @@ class SweepEvaluator:
         self.function = batch_function(fn, compile=compile, check=self.base[self.index])
         self.seconds = {"matrices": 0.0, "metrics": 0.0}
         self._lock = threading.Lock()
+        self._local = threading.local()
         self.fallbacks = {"exact_phase_margin": 0, "robust_channel": 0}
         self._margin_via_closed_loop = self._closed_loop_identity()
         self._batch = None
@@ -96,6 +97,18 @@ class SweepEvaluator:
     @property
     def compiled(self) -> bool:
         return self.function.compiled
+
+    @property
+    def last_fallbacks(self) -> dict[str, int]:
+        """:attr:`fallbacks` of this thread's latest :meth:`evaluate` call alone."""
+        return dict(getattr(self._local, "fallbacks", dict.fromkeys(self.fallbacks, 0)))
+
+    def _fell_back(self, key: str, count: int) -> None:
+        with self._lock:
+            self.fallbacks[key] += count
+        local = getattr(self._local, "fallbacks", None)
+        if local is not None:
+            local[key] += count
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -131,6 +144,7 @@ class SweepEvaluator:
     def evaluate(self, values: np.ndarray, *, chunk: int = 4096) -> dict[str, np.ndarray]:
         """Metrics of every row of ``values`` (N × len(variables))."""
         values = np.atleast_2d(np.asarray(values, dtype=float))
+        self._local.fallbacks = dict.fromkeys(self.fallbacks, 0)
         parts = []
         for i in range(0, values.shape[0], chunk):
             t0 = time.perf_counter()
@@ -193,8 +207,7 @@ class SweepEvaluator:
             )
             for key in CHANNEL_KEYS:
                 out[f"{ch}.{key}"] = fm[key]
-            with self._lock:
-                self.fallbacks["robust_channel"] += robust
+            self._fell_back("robust_channel", robust)
         for o in self.phase:
             row = self.rows[o]
             c, d = m["C"][:, row, :], m["d"][:, row]
@@ -248,8 +261,7 @@ class SweepEvaluator:
             exact += list(np.arange(N)[sel][failed])
         for i in exact:
             pm[i] = self._exact_margin(values[i])
-        with self._lock:
-            self.fallbacks["exact_phase_margin"] += len(exact)
+        self._fell_back("exact_phase_margin", len(exact))
         return pm
 
     def _exact_margin(self, row: np.ndarray) -> float:

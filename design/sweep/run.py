@@ -1,12 +1,11 @@
-"""Running a sweep: chunked (optionally threaded) evaluation, atomic files, the summary."""
+"""Running a sweep: chunked (optionally threaded) evaluation, resumable, atomic files."""
 
 from __future__ import annotations
 
 import datetime as _dt
+import itertools
 import math
-import os
 import platform
-import tempfile
 import time
 from collections.abc import Iterator, Sequence
 from importlib import metadata
@@ -15,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from .accumulate import Accumulator, parquet_schema
+from .accumulate import Accumulator, chunk_columns, parquet_schema
+from .checkpoint import Parts, fingerprint, part_columns
 from .engine import Engine
 from .plots import check_heatmap, default_heatmap, plot_heatmap, plot_histograms
 from .sampling import sample_unit, scale_unit
@@ -37,25 +37,37 @@ def _percentiles(values: np.ndarray) -> dict[str, float]:
 
 
 def _evaluated(items: Iterator[tuple], engine: Engine, threads: int) -> Iterator[tuple]:
-    """``(item, metrics)`` in order; with ``threads`` > 1 a few chunks are in flight at once
-    (numpy's LAPACK and ufunc loops and the compiled matrices release the GIL)."""
+    """``(item, (metrics, fallbacks))`` in order; with ``threads`` > 1 a few chunks are in
+    flight at once (numpy's LAPACK and ufunc loops and the compiled matrices release the GIL)."""
     if threads <= 1:
         for item in items:
-            yield item, engine(item[-1])
+            yield item, engine.evaluate(item[-1])
         return
     from collections import deque
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(max_workers=threads) as pool:
         pending: deque = deque()
-        for item in items:
-            pending.append((item, pool.submit(engine, item[-1])))
-            if len(pending) > threads:
+        try:
+            for item in items:
+                pending.append((item, pool.submit(engine.evaluate, item[-1])))
+                if len(pending) > threads:
+                    done, future = pending.popleft()
+                    yield done, future.result()
+            while pending:
                 done, future = pending.popleft()
                 yield done, future.result()
-        while pending:
-            done, future = pending.popleft()
-            yield done, future.result()
+        finally:  # interrupted: do not start the queued chunks
+            for _, future in pending:
+                future.cancel()
+
+
+def _same_rows(table, names, done: int, first: bool, m: int, values: np.ndarray) -> bool:
+    """Does a stored part hold exactly these samples (numbers and parameter values)?"""
+    sample = table.column("sample").to_numpy()
+    stored = np.column_stack([table.column(n).to_numpy() for n in names])
+    expected = np.arange(done + (0 if first else 1), done + 1 + m)
+    return np.array_equal(sample, expected) and np.array_equal(stored, values)
 
 
 def run_sweep(
@@ -70,12 +82,15 @@ def run_sweep(
 ) -> dict[str, Any]:
     """Run ``sweep``, write its samples, summary and plots; return the summary.
 
-    Memory stays bounded: chunks of ``chunk`` samples are evaluated, written as one Parquet row
-    group each and dropped; only the columns the percentiles, histograms and heatmap need are
-    kept (float64, N each). ``threads`` > 1 evaluates that many chunks concurrently.
-    """
-    import pyarrow.parquet as pq
+    Memory stays bounded: chunks of ``chunk`` samples are evaluated, written and dropped; only
+    the columns the percentiles, histograms and heatmap need are kept (float64, N each).
+    ``threads`` > 1 evaluates that many chunks concurrently.
 
+    Resumable: each evaluated chunk is stored in ``<results>/samples.parts`` (see
+    :mod:`.checkpoint`) as soon as it and all before it are done; a run interrupted (Ctrl-C, a
+    kill) and started again replays the stored chunks of the same sweep instead of evaluating
+    them, and writes the same ``samples.parquet`` and summary as an uninterrupted run.
+    """
     for label, value in (("chunk", chunk), ("threads", threads)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{label}: must be a positive integer, got {value!r}")
@@ -90,56 +105,84 @@ def run_sweep(
     low, high, nominal = sweep.low, sweep.high, sweep.nominal
     columns = eng.columns
     schema = parquet_schema(columns, names, info.precision)
-    real = np.float32 if info.precision == "float32" else np.float64
 
     out_dir = results_dir or sweep.results_dir
     out_dir.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{SAMPLES_FILE}.", suffix=".tmp", dir=out_dir)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=n + 1, unit="sample", desc=sweep.name, leave=False, unit_scale=True)
+    parts = Parts(
+        out_dir,
+        fingerprint(sweep, engine=engine, compiled=eng.compiled, chunk=chunk, columns=columns),
+        parquet_schema(columns, names, "float64"),
+    )
+    stored = parts.stored()
 
     def chunks() -> Iterator[tuple]:
         done = 0
         units = sample_unit(
             info.sampler, len(names), n, seed=info.seed, grid_points=info.grid_points, chunk=chunk
         )
-        for u in units:
+        for index, u in enumerate(units):
             values = scale_unit(u, low, high)
-            if done == 0:
+            if index == 0:
                 values = np.vstack([nominal[None, :], values])
-            yield done, done == 0, u.shape[0], values
+            yield index, done, index == 0, u.shape[0], values
             done += u.shape[0]
 
+    acc = Accumulator(sweep, columns, n, hm)
+    fallbacks: dict[str, int] = {}
+    write_seconds = 0.0
+    total = resumed = resumed_rows = 0
+    items = chunks()
+    for item in items:  # the chunks an interrupted run stored: replayed, not evaluated
+        index, done, first, m, values = item
+        part = parts.read(index, m + first) if index < stored else None
+        if part is None or not _same_rows(part[0], names, done, first, m, values):
+            items = itertools.chain([item], items)
+            break
+        acc.add(done, first, m, values, part_columns(part[0]))
+        for key, count in part[1].items():
+            fallbacks[key] = fallbacks.get(key, 0) + count
+        total = resumed = index + 1
+        resumed_rows += m + first
+    resume_seconds = time.perf_counter() - started - setup_seconds
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=n + 1,
+            initial=resumed_rows,
+            unit="sample",
+            desc=sweep.name,
+            leave=False,
+            unit_scale=True,
+        )
     try:
-        writer = pq.ParquetWriter(tmp, schema, compression="zstd")
-        acc = Accumulator(sweep, columns, schema, real, n, hm, writer)
-        try:
-            for (done, first, m, values), out in _evaluated(chunks(), eng, threads):
-                acc.add(done, first, m, values, out)
-                if bar is not None:
-                    bar.update(m + first)
-        finally:
-            writer.close()
-        seconds = time.perf_counter() - started
-        os.replace(tmp, out_dir / SAMPLES_FILE)
+        for (index, done, first, m, values), (out, fell_back) in _evaluated(items, eng, threads):
+            meets = acc.add(done, first, m, values, out)
+            t = time.perf_counter()
+            parts.write(
+                index,
+                chunk_columns(done, first, m, names, values, out, meets),
+                fell_back,
+                index + 1,
+            )
+            write_seconds += time.perf_counter() - t
+            for key, count in fell_back.items():
+                fallbacks[key] = fallbacks.get(key, 0) + count
+            total = index + 1
+            if bar is not None:
+                bar.update(m + first)
     finally:
         if bar is not None:
             bar.close()
-        if tmp.exists():
-            tmp.unlink()
+    t = time.perf_counter()
+    parts.assemble(out_dir / SAMPLES_FILE, schema, total)
+    write_seconds += time.perf_counter() - t
+    seconds = time.perf_counter() - started
 
     kept, kept_stable, counts, each_counts = acc.kept, acc.stable, acc.counts, acc.each
-    worst, nominal_row, hm_params, write_seconds = (
-        acc.worst,
-        acc.nominal,
-        acc.hm_params,
-        acc.write_seconds,
-    )
+    worst, nominal_row, hm_params = acc.worst, acc.nominal, acc.hm_params
     stable_all = kept_stable
     percentiles = {k: _percentiles(np.where(stable_all, kept[k], np.nan)) for k in SUMMARY_METRICS}
     summary: dict[str, Any] = {
@@ -199,7 +242,9 @@ def run_sweep(
             "compiled_reason": eng.reason,
             "chunk": chunk,
             "threads": threads,
-            "fallback_samples": dict(eng.fast.fallbacks) if engine == "fast" else None,
+            "fallback_samples": (
+                {k: fallbacks.get(k, 0) for k in eng.fast.fallbacks} if engine == "fast" else None
+            ),
         },
         "timing": {
             "seconds": seconds,
@@ -212,6 +257,9 @@ def run_sweep(
                 k: v for k, v in eng.seconds.items() if k not in ("matrices", "metrics")
             },
             "write_seconds": write_seconds,
+            "chunks": total,
+            "resumed_chunks": resumed,
+            "resume_seconds": resume_seconds,
         },
         "files": {"samples": SAMPLES_FILE, "summary": SUMMARY_FILE, "report": "summary.md"},
         "provenance": _provenance(),
@@ -225,6 +273,7 @@ def run_sweep(
     summary["files"]["plots"] = plots
     summary["timing"]["total_seconds"] = time.perf_counter() - started
     write_summary(out_dir, summary)
+    parts.remove()
     return summary
 
 

@@ -154,7 +154,12 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
         "",
         f"{s['rows']} rows in {t['seconds']:.1f} s ({t['us_per_sample']:.1f} µs/sample; matrices "
         f"{t['matrices_seconds']:.1f} s, metrics {t['metrics_seconds']:.1f} s, writing "
-        f"{t['write_seconds']:.1f} s), engine {summary['engine']['name']}.",
+        f"{t['write_seconds']:.1f} s), engine {summary['engine']['name']}"
+        + (
+            f"; {t['resumed_chunks']} of {t['chunks']} chunks from an interrupted run."
+            if t.get("resumed_chunks")
+            else "."
+        ),
         "",
     ]
     for name in summary["files"].get("plots", {}).values():
