@@ -45,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=int,
         default=min(2, os.cpu_count() or 1),
         help="chunks evaluated at once (default: 2 on a 2-core machine; 1e6 samples take "
-        "~55 s with 2 threads, ~90 s with 1, measured here)",
+        "50-55 s with 2 threads, ~90 s with 1, measured here)",
     )
     parser.add_argument("--chunk", type=int, default=4096, help="samples per chunk (default 4096)")
     source = parser.add_mutually_exclusive_group()
