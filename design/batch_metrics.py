@@ -103,6 +103,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
+from .modal import pair_terms
+
 __all__ = [
     "KAPPA_MAX",
     "STABILITY_RTOL",
@@ -510,13 +512,8 @@ def certified_fast_path(
     # F(x) = D² + Σ c_k/(x − μ_k),  c_k = −2 λ_k r_k G(−λ_k),  μ_k = −λ_k². Keep one member of
     # each conjugate pair (weight 2), ordered so that modes with a magnitude peak (Re μ > 0,
     # i.e. ζ < 1/√2) come first, then the other kept ones, then padding (c = 0)
-    keep = lam.imag >= 0.0
-    peaky = (lam.imag > 0.0) & (lam.imag**2 > lam.real**2)
-    order = np.argsort(np.where(peaky, 0, np.where(keep, 1, 2)), axis=1, kind="stable")
-    m = int(keep.sum(axis=1).max())
-    m_loc = int(peaky.sum(axis=1).max())
-    sel = order[:, :m]
-    valid = np.take_along_axis(keep, sel, axis=1)
+    sel, valid, local_ok = pair_terms(lam)
+    m_loc = local_ok.shape[1]
     lam_k = np.take_along_axis(lam, sel, axis=1)
     r_k = np.take_along_axis(r, sel, axis=1)
     g_neg = D[:, None] + np.sum(r[:, None, :] / (-lam_k[:, :, None] - lam[:, None, :]), axis=2)
@@ -536,7 +533,6 @@ def certified_fast_path(
         [w_lo[:, None] * _FAR_LOW[None, :], w_hi[:, None] * _FAR_HIGH[None, :]], axis=1
     )
     mur, mui = mu.real[:, :m_loc], mu.imag[:, :m_loc]
-    local_ok = np.take_along_axis(peaky, sel[:, :m_loc], axis=1)
     xloc = mur[:, :, None] + _LOCAL_T[None, None, :] * mui[:, :, None]
     xloc = np.where(local_ok[:, :, None] & (xloc > 0.0), xloc, 0.0).reshape(K, -1)
     x = np.concatenate([np.zeros((K, 1)), far**2, coarse**2, xloc], axis=1)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["direct_response", "phase_margins_from_t"]
+__all__ = ["direct_response", "pair_terms", "phase_margins_from_t"]
 
 
 def direct_response(
@@ -106,6 +106,22 @@ def _certify(a, b, ha, hb, da, db, mu, absc, e):
     return np.where(finite, none, tail), np.where(finite, one, False)
 
 
+def pair_terms(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which poles of each row make the terms of a sum over μ = −λ²: (indices, valid, local).
+
+    One term per real pole and per conjugate pair (the member with Im λ > 0, weight 2); modes
+    with a feature inside x = ω² > 0 (Re μ > 0, i.e. ζ < 1/√2) first — ``local`` marks them
+    in the first ``local.shape[1]`` columns —, then the other kept ones, then padding
+    (``valid`` False).
+    """
+    keep = lam.imag >= 0.0
+    peaky = (lam.imag > 0.0) & (lam.imag**2 > lam.real**2)
+    order = np.argsort(np.where(peaky, 0, np.where(keep, 1, 2)), axis=1, kind="stable")
+    sel = order[:, : int(keep.sum(axis=1).max())]
+    local = np.take_along_axis(peaky, sel[:, : int(peaky.sum(axis=1).max())], axis=1)
+    return sel, np.take_along_axis(keep, sel, axis=1), local
+
+
 def phase_margins_from_t(
     lam: np.ndarray, r: np.ndarray, dd: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -118,15 +134,8 @@ def phase_margins_from_t(
     are flagged in the boolean ``failed`` array for the caller's exact fallback.
     """
     K = lam.shape[0]
-    # one term per real pole and per conjugate pair (weight 2); modes with a feature inside
-    # x > 0 (Re μ > 0, i.e. ζ < 1/√2) first, then the others, then padding (c = 0)
-    keep = lam.imag >= 0.0
-    peaky = (lam.imag > 0.0) & (lam.imag**2 > lam.real**2)
-    order = np.argsort(np.where(peaky, 0, np.where(keep, 1, 2)), axis=1, kind="stable")
-    m = int(keep.sum(axis=1).max())
-    m_loc = int(peaky.sum(axis=1).max())
-    sel = order[:, :m]
-    valid = np.take_along_axis(keep, sel, axis=1)
+    sel, valid, local = pair_terms(lam)
+    m_loc = local.shape[1]
     lk = np.take_along_axis(lam, sel, axis=1)
     rk = np.take_along_axis(r, sel, axis=1)
     weight = np.where(lk.imag > 0.0, 2.0, 1.0)
@@ -143,7 +152,6 @@ def phase_margins_from_t(
         [w_lo[:, None] * np.array([1e-4, 1e-2, 0.3]), w_hi[:, None] * np.array([3.0, 30.0, 1e3])],
         axis=1,
     )
-    local = np.take_along_axis(peaky, sel[:, :m_loc], axis=1)
     mur, mui = mu.real[:, :m_loc, None], np.abs(mu.imag)[:, :m_loc, None]
     xloc = mur + _XLOCAL[None, None, :] * mui
     xloc = np.where(local[:, :, None] & (xloc > 0.0), xloc, 0.0).reshape(K, -1)
