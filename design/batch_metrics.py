@@ -918,13 +918,7 @@ def _refine_crossings(
             xn = xi * np.exp(step)
         inside = np.isfinite(xn) & (F > 0.0) & (xn > lo[idx]) & (xn < hi[idx])
         conv = (np.abs(xn - xi) <= _NEWTON_RTOL * xi) | (g == 0.0)
-        x[idx] = np.where(
-            conv,
-            np.where(inside, xn, xi),
-            np.where(inside, xn, _bisect_point(lo[idx], hi[idx])),
-        )
-        done = conv | ((hi[idx] - lo[idx]) <= _NEWTON_RTOL * hi[idx])
-        active[idx[done]] = False
+        _take_step(x, active, idx, xi, xn, inside, conv, lo, hi)
     return x
 
 
@@ -953,15 +947,22 @@ def _refine_peaks(br: _Intervals, model: _Model) -> tuple[NDArray[np.float64], N
             xn = xi - F1 / F2
         inside = np.isfinite(xn) & (xn > lo[idx]) & (xn < hi[idx])
         conv = (np.abs(xn - xi) <= _NEWTON_RTOL * xi) | (F1 == 0.0)
-        x[idx] = np.where(
-            conv,
-            np.where(inside, xn, xi),
-            np.where(inside, xn, _bisect_point(lo[idx], hi[idx])),
-        )
-        done = conv | ((hi[idx] - lo[idx]) <= _NEWTON_RTOL * hi[idx])
-        active[idx[done]] = False
+        _take_step(x, active, idx, xi, xn, inside, conv, lo, hi)
     F, _, _ = _eval_points(x[:, None], model.mu, model.c, model.d2)
     return x, F[:, 0]
+
+
+def _take_step(x, active, idx, xi, xn, inside, conv, lo, hi) -> None:
+    """One safeguarded Newton update of the rows ``idx`` in place: the Newton point ``xn`` where
+    it stays inside its bracket, else the bracket's middle (``xi`` once converged outside);
+    rows that converged or whose bracket closed to ``_NEWTON_RTOL`` leave ``active``."""
+    x[idx] = np.where(
+        conv,
+        np.where(inside, xn, xi),
+        np.where(inside, xn, _bisect_point(lo[idx], hi[idx])),
+    )
+    done = conv | ((hi[idx] - lo[idx]) <= _NEWTON_RTOL * hi[idx])
+    active[idx[done]] = False
 
 
 def _bisect_point(lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[np.float64]:
