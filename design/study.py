@@ -30,7 +30,7 @@ import math
 import re
 import tomllib
 import typing
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal, NamedTuple
 
@@ -280,6 +280,25 @@ class StudyInfo(_Table):
         return value
 
 
+def _checked_parameters(
+    value: dict[str, float], names: Sequence[str], what: str, build: Callable[..., object]
+) -> dict[str, float]:
+    """``value`` if every key is one of ``names`` (an alias is named as such) and ``build``
+    accepts the values; else the :class:`FieldIssue` of the first problem."""
+    for name in value:
+        if name not in names:
+            hint = DESIGN_ALIASES.get(name)
+            if hint in names:
+                raise FieldIssue((name,), f"{name} is an alias; write {hint} here")
+            raise FieldIssue((name,), unknown_choice(name, names, what))
+    try:
+        build(**value)
+    except ValueError as exc:
+        name, problem = parameter_message(exc)
+        raise FieldIssue((name,) if name in value else (), problem) from None
+    return value
+
+
 class PlantModel(_Table):
     """``[model]``: the plant kind and parameter overrides of :func:`thesis`."""
 
@@ -289,18 +308,7 @@ class PlantModel(_Table):
     @field_validator("parameters")
     @classmethod
     def _parameters(cls, value: dict[str, float]) -> dict[str, float]:
-        for name in value:
-            if name not in _PLANT_NAMES:
-                hint = DESIGN_ALIASES.get(name)
-                if hint in _PLANT_NAMES:
-                    raise FieldIssue((name,), f"{name} is an alias; write {hint} here")
-                raise FieldIssue((name,), unknown_choice(name, _PLANT_NAMES, "plant parameter "))
-        try:
-            thesis(**value)
-        except ValueError as exc:
-            name, problem = parameter_message(exc)
-            raise FieldIssue((name,) if name in value else (), problem) from None
-        return value
+        return _checked_parameters(value, _PLANT_NAMES, "plant parameter ", thesis)
 
 
 class Structure(_Table):
@@ -541,20 +549,9 @@ class Study(_Table):
     @field_validator("controller")
     @classmethod
     def _controller(cls, value: dict[str, float]) -> dict[str, float]:
-        for name in value:
-            if name not in _CONTROLLER_NAMES:
-                hint = DESIGN_ALIASES.get(name)
-                if hint in _CONTROLLER_NAMES:
-                    raise FieldIssue((name,), f"{name} is an alias; write {hint} here")
-                raise FieldIssue(
-                    (name,), unknown_choice(name, _CONTROLLER_NAMES, "controller parameter ")
-                )
-        try:
-            ControllerParameters.default(**value)
-        except ValueError as exc:
-            name, problem = parameter_message(exc)
-            raise FieldIssue((name,) if name in value else (), problem) from None
-        return value
+        return _checked_parameters(
+            value, _CONTROLLER_NAMES, "controller parameter ", ControllerParameters.default
+        )
 
     @model_validator(mode="after")
     def _consistent(self) -> Study:
