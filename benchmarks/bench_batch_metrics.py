@@ -1,4 +1,4 @@
-"""Benchmark of :func:`swashlab.design.batch_metrics.batch_frequency_metrics`.
+"""Benchmark of :func:`swashlab.design.analysis.batch_metrics.batch_frequency_metrics`.
 
 Run from the repository root::
 
@@ -41,7 +41,7 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from swashlab.design.batch_metrics import batch_frequency_metrics
+from swashlab.design.analysis.batch_metrics import batch_frequency_metrics
 
 TWO_PI = 2.0 * np.pi
 T_ = TypeVar("T_")
@@ -226,7 +226,7 @@ def plant_systems(
         "swashplate_damping",
     ):
         p[names.index(name)] *= rng.uniform(0.7, 1.3, n_samples)
-    from swashlab.design.batch import sparsity_patterns, stack_sparse
+    from swashlab.design.analysis.batch import sparsity_patterns, stack_sparse
 
     mapped = model.abcd.map(n_samples)(p)
     a, b, c, d = (

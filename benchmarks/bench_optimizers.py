@@ -20,17 +20,17 @@ import control
 import numpy as np
 from scipy.optimize import minimize
 
-from swashlab.design.batch import BatchEvaluator
-from swashlab.design.optimize_ipopt import solve_bandwidth
-from swashlab.design.optimize_optuna import (
+from swashlab.design.analysis.batch import BatchEvaluator
+from swashlab.design.optimise.ipopt import solve_bandwidth
+from swashlab.design.optimise.search import (
     ConstraintSpec,
     ObjectiveSpec,
     VariableSpec,
     open_storage,
     run_optuna,
 )
-from swashlab.design.study import Study, load_study
-from swashlab.design.study_run import StudyContext, ipopt_problem, run_study
+from swashlab.design.study.run import StudyContext, ipopt_problem, run_study
+from swashlab.design.study.schema import Study, load_study
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 

@@ -1,4 +1,4 @@
-"""Benchmark of :func:`swashlab.design.sweep.run_sweep` on the shipped robust sweep.
+"""Benchmark of :func:`swashlab.design.robustness.sweep.run_sweep` on the shipped robust sweep.
 
 Run from the repository root (after ``swashlab study run studies/max-bandwidth-extended.toml``,
 whose best design the sweep uses)::
@@ -13,7 +13,7 @@ channel, phase margin, usage) and writing, and the peak RSS (``resource.getrusag
 Before that it compares ways of producing the closed-loop matrices on ``--matrix-samples``
 samples: ``Function.map`` of the models' interpreted ``abcd`` (what ``BatchEvaluator`` does,
 closed and broken loop), the same with ``map(N, "thread", 2)``, and the compiled C function of
-:class:`~swashlab.design.sweep.SweepEvaluator`; and times ``BatchEvaluator.evaluate`` on
+:class:`~swashlab.design.robustness.sweep.SweepEvaluator`; and times ``BatchEvaluator.evaluate`` on
 ``--batch-samples`` samples for reference.
 """
 
@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from swashlab.design.batch import BatchEvaluator
-from swashlab.design.sweep import (
+from swashlab.design.analysis.batch import BatchEvaluator
+from swashlab.design.robustness.sweep import (
     SweepEvaluator,
     load_sweep,
     run_sweep,

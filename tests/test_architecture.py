@@ -4,8 +4,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from swashlab.design.architecture import controlled_linear_model, controlled_system
-from swashlab.design.controller import ControllerParameters, ControllerStructure
+from swashlab.design.loop.architecture import controlled_linear_model, controlled_system
+from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
 from swashlab.models import linear_model, thesis
 from swashlab.models.simulation import null_state
 

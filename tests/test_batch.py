@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from swashlab.design.batch import BatchEvaluator
-from swashlab.design.controller import ControllerParameters, ControllerStructure
-from swashlab.design.evaluation import Design, evaluate
+from swashlab.design.analysis.batch import BatchEvaluator
+from swashlab.design.analysis.evaluation import Design, evaluate
+from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
 from swashlab.models import thesis
 
 P, Q = thesis(), ControllerParameters.default()

@@ -1,4 +1,4 @@
-"""Tests of :mod:`swashlab.design.batch_metrics` against closed forms and an independent reference.
+"""Tests of :mod:`swashlab.design.analysis.batch_metrics` against closed forms and an independent reference.
 
 The reference (:func:`_reference_metrics`) shares nothing with the module's algorithm: it
 evaluates ``G(jω)`` through a complex Schur form on a dense log grid (cross-checked against
@@ -16,8 +16,8 @@ import scipy.signal
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-import swashlab.design.batch_metrics as bm
-from swashlab.design.batch_metrics import (
+import swashlab.design.analysis.batch_metrics as bm
+from swashlab.design.analysis.batch_metrics import (
     FrequencyMetrics,
     batch_frequency_metrics,
     frequency_metrics,

@@ -9,7 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swashlab.design.certificate import (
+from swashlab.design.analysis.evaluation import Design
+from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
+from swashlab.design.loop.strategies import strategies
+from swashlab.design.robustness.certificate import (
     affine_form,
     certify,
     check_ranges,
@@ -18,10 +21,7 @@ from swashlab.design.certificate import (
     validate_by_sampling,
     vertex_matrices,
 )
-from swashlab.design.controller import ControllerParameters, ControllerStructure
-from swashlab.design.evaluation import Design
-from swashlab.design.strategies import strategies
-from swashlab.design.study_run import design_dict
+from swashlab.design.study.run import design_dict
 from swashlab.models import thesis
 
 P = thesis()

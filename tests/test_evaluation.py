@@ -4,9 +4,9 @@ import control
 import numpy as np
 import pytest
 
-from swashlab.design.controller import ControllerParameters, ControllerStructure
-from swashlab.design.evaluation import Design, evaluate
-from swashlab.design.strategies import evaluate_strategies, strategies
+from swashlab.design.analysis.evaluation import Design, evaluate
+from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
+from swashlab.design.loop.strategies import evaluate_strategies, strategies
 from swashlab.models import thesis
 
 P = thesis()

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import scipy.io
 
-from swashlab.design import gain_table
-from swashlab.design.gain_table import (
+from swashlab.design.gaintable import table as gain_table
+from swashlab.design.gaintable.table import (
     REPRODUCE_RTOL,
     ScheduledStudy,
     export_table,
@@ -21,8 +21,8 @@ from swashlab.design.gain_table import (
     load_table,
     reevaluate,
 )
-from swashlab.design.study import Study, StudyError, load_study
-from swashlab.design.study_run import StudyContext, run_study
+from swashlab.design.study.run import StudyContext, run_study
+from swashlab.design.study.schema import Study, StudyError, load_study
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 SHIPPED = STUDIES / "gain-schedule.toml"

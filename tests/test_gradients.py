@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from swashlab.design import metrics
-from swashlab.design.controller import ControllerParameters, ControllerStructure
-from swashlab.design.evaluation import Design
-from swashlab.design.symbolic import SymbolicDesign, bandwidth_gradient, peak_gradient
+from swashlab.design.analysis import metrics
+from swashlab.design.analysis.evaluation import Design
+from swashlab.design.analysis.symbolic import SymbolicDesign, bandwidth_gradient, peak_gradient
+from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
 from swashlab.models import thesis
 
 STRUCTURE = ControllerStructure(sca="PI", feedback_actuator="servo")

@@ -1,4 +1,4 @@
-"""Tests of :mod:`swashlab.design.metrics` against closed forms and python-control.
+"""Tests of :mod:`swashlab.design.analysis.metrics` against closed forms and python-control.
 
 Every tolerance is justified where it is used.  Two numbers recur:
 
@@ -20,7 +20,7 @@ import pytest
 from numpy.typing import NDArray
 from scipy.linalg import block_diag, qr
 
-from swashlab.design import metrics as m
+from swashlab.design.analysis import metrics as m
 
 ROOT_RTOL = 1e-9
 HALF_POWER_DB = -10.0 * math.log10(2.0)  # |G| = |G(0)|/√2 exactly, the closed forms' level

@@ -12,8 +12,8 @@ import pytest
 
 from swashlab.design import report
 from swashlab.design.report import REPORT_FILES, thesis_claims, write_report
-from swashlab.design.study import Study, load_study
-from swashlab.design.study_run import load_result, run_study
+from swashlab.design.study.run import load_result, run_study
+from swashlab.design.study.schema import Study, load_study
 
 FIXED_TOML = """\
 [study]

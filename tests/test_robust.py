@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from swashlab.design.batch import BatchEvaluator
-from swashlab.design.controller import ControllerParameters, ControllerStructure
-from swashlab.design.evaluation import Design, evaluate
-from swashlab.design.optimize_optuna import ConstraintSpec, ObjectiveSpec
-from swashlab.design.robust import RobustEvaluator, sample_set, usable_bandwidth
-from swashlab.design.study import Study
-from swashlab.design.study_run import run_study
+from swashlab.design.analysis.batch import BatchEvaluator
+from swashlab.design.analysis.evaluation import Design, evaluate
+from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
+from swashlab.design.optimise.robust import RobustEvaluator, sample_set, usable_bandwidth
+from swashlab.design.optimise.search import ConstraintSpec, ObjectiveSpec
+from swashlab.design.study.run import run_study
+from swashlab.design.study.schema import Study
 from swashlab.models import thesis
 
 USAGE_KEYS = {"x_v": "spool_opening_m", "Q_L": "flow_l_per_min", "x_p": "piston_travel_m"}
@@ -145,7 +145,7 @@ def test_shipped_robust_study_beats_the_nominal_optimums_worst_case(tmp_path):
     # case (which also breaks the 3 dB peak somewhere in the box); both re-checked one at a time.
     from pathlib import Path
 
-    from swashlab.design.study import load_study
+    from swashlab.design.study.schema import load_study
 
     shipped = Path(__file__).resolve().parents[1] / "studies" / "robust-bandwidth.toml"
     copy = tmp_path / shipped.name  # results land beside the copy
@@ -183,7 +183,7 @@ def test_shipped_robust_study_beats_the_nominal_optimums_worst_case(tmp_path):
     # reading the usage limits at the guaranteed bandwidth t is enough: on every sample the
     # 1 cm sine stays within them at every frequency up to t (python-control, one at a time,
     # on the worst-flow samples would say the same; here the batched path on a dense grid)
-    from swashlab.design.study_run import StudyContext, optuna_specs
+    from swashlab.design.study.run import StudyContext, optuna_specs
 
     ctx = StudyContext(study)
     names, samples = sample_set(
@@ -205,7 +205,7 @@ def test_shipped_robust_study_beats_the_nominal_optimums_worst_case(tmp_path):
     assert max(float(np.max(used[c.key] / c.max)) for c in usage) <= 1 + 1e-6
 
     # a sweep of this design reads the usage limits at the same guaranteed bandwidth
-    from swashlab.design.sweep import load_sweep
+    from swashlab.design.robustness.sweep import load_sweep
 
     sweep_file = tmp_path / "sweep.toml"
     sweep_file.write_text(

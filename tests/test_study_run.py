@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swashlab.design.study import Study, StudyError, load_study
-from swashlab.design.study_run import load_result, run_study
+from swashlab.design.study.run import load_result, run_study
+from swashlab.design.study.schema import Study, StudyError, load_study
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 SWASHLAB = Path(sys.executable).parent / "swashlab"

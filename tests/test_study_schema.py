@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swashlab.design.controller import ControllerStructure
-from swashlab.design.study import (
+from swashlab.design.loop.controller import ControllerStructure
+from swashlab.design.study.schema import (
     HARDWARE_LIMITS,
     METHODS,
     METRICS,

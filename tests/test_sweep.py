@@ -12,10 +12,10 @@ import pyarrow.parquet as pq
 import pytest
 from scipy.optimize import minimize_scalar
 
-from swashlab.design import metrics
+from swashlab.design.analysis import metrics
+from swashlab.design.analysis.evaluation import Design, evaluate
 from swashlab.design.cli import main
-from swashlab.design.evaluation import Design, evaluate
-from swashlab.design.sweep import (
+from swashlab.design.robustness.sweep import (
     SAMPLERS,
     Sweep,
     SweepEvaluator,
@@ -161,7 +161,7 @@ def test_fast_engine_matches_batch_and_exact_margins(swept):
     sweep, _, table = swept
     rows = table.slice(0, 256).to_pylist()
     values = np.array([[r[n] for n in sweep.variables] for r in rows])
-    from swashlab.design.batch import BatchEvaluator
+    from swashlab.design.analysis.batch import BatchEvaluator
 
     d = sweep.design
     batch = BatchEvaluator(d.kind, d.structure, d.params, d.controller, sweep.variables)
@@ -428,9 +428,9 @@ def test_compiled_matrices_match_the_interpreter(swept):
 
 def test_design_from_a_gain_table_row(tmp_path):
     # A sweep can start from a gain-table row: the nominal sample reproduces that row's design.
-    from swashlab.design.gain_table import row_design, table_from_result, write_table
-    from swashlab.design.study import Study
-    from swashlab.design.study_run import run_study
+    from swashlab.design.gaintable.table import row_design, table_from_result, write_table
+    from swashlab.design.study.run import run_study
+    from swashlab.design.study.schema import Study
 
     study = Study.from_dict(
         {
@@ -462,7 +462,7 @@ def test_design_from_a_gain_table_row(tmp_path):
     assert stored["nominal"]["x_R.bandwidth_hz"] == pytest.approx(expected, rel=1e-9)
     bad = tmp_path / "bad.toml"
     bad.write_text(sweep_file.read_text().replace("row = 0", "row = 5"))
-    from swashlab.design.study import StudyError
+    from swashlab.design.study.schema import StudyError
 
     with pytest.raises(StudyError, match=r"design\.row"):
         run_sweep(load_sweep(bad), progress=False)
@@ -472,7 +472,7 @@ def test_design_from_a_gain_table_row(tmp_path):
 def test_usage_frequency_reads_the_limits_at_one_promised_frequency(tmp_path, engine):
     # A robust design promises one bandwidth everywhere: with usage_frequency_hz every sample's
     # 1 cm sine is at that frequency — each row equals evaluate(..., usage_frequency_hz=f).
-    from swashlab.design.sweep import Engine
+    from swashlab.design.robustness.sweep import Engine
 
     sweep = load_sweep(write(tmp_path, sweep_text(samples=16, extra="usage_frequency_hz = 2.5")))
     assert sweep.usage_frequency_hz == 2.5
@@ -495,7 +495,7 @@ def test_usage_frequency_reads_the_limits_at_one_promised_frequency(tmp_path, en
 def test_design_from_the_command_line(tmp_path, capsys):
     # --set changes design values on top of the file's design, --study / --table replace it;
     # the nominal sample is then that design's exact evaluation.
-    from swashlab.design.controller import ControllerParameters, ControllerStructure
+    from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
     from swashlab.models import thesis
 
     path = write(tmp_path, f'[sweep]\nname = "cl"\nsamples = 16\n{SMALL}')
@@ -573,7 +573,7 @@ def _counted(monkeypatch) -> list:
     """Record every chunk the engine evaluates (its values, in whatever order the threads take
     them). The fast engine also reports a made-up number of fallbacks per chunk (rows % 5 + 1),
     so that their total must survive an interruption too."""
-    from swashlab.design.sweep.engine import Engine
+    from swashlab.design.robustness.sweep.engine import Engine
 
     evaluated: list = []
     evaluate, metrics = Engine.evaluate, SweepEvaluator.metrics
@@ -593,7 +593,7 @@ def _counted(monkeypatch) -> list:
 
 def _interrupted_after(monkeypatch, chunks: int) -> None:
     """Ctrl-C in the main thread as chunk number ``chunks`` (from 0) comes out of the engine."""
-    from swashlab.design.sweep import run as run_module
+    from swashlab.design.robustness.sweep import run as run_module
 
     evaluated = run_module._evaluated
 

@@ -642,8 +642,8 @@ def test_erratum_10_eq_4_3_servo_damping_ratio():
 
 def test_erratum_11_table_4_1_strategy_3_ratio_is_documented():
     # Erratum 11: table 4.1 lists no ratio for "Strategy 3"; the doc and the shipped strategy
-    # table (swashlab.design.strategies) both use the assumed value f2/f1 = 3.
-    from swashlab.design.strategies import FEEDBACK_RATIOS
+    # table (swashlab.design.loop.strategies) both use the assumed value f2/f1 = 3.
+    from swashlab.design.loop.strategies import FEEDBACK_RATIOS
 
     text = ERRATA_DOC.read_text(encoding="utf-8")
     assert "Strategy 3: assumed f2/f1 = 3" in text

@@ -12,7 +12,16 @@ import os
 import sys
 from collections.abc import Sequence
 
-from . import certify, evaluate, gaintable, kinematics, model, strategies, study, sweep
+from swashlab.design.cli import (
+    certify,
+    evaluate,
+    gaintable,
+    kinematics,
+    model,
+    strategies,
+    study,
+    sweep,
+)
 
 __all__ = ["main"]
 

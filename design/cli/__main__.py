@@ -1,5 +1,5 @@
 import sys
 
-from . import main
+from swashlab.design.cli import main
 
 sys.exit(main())

@@ -6,19 +6,18 @@ import argparse
 import json
 from pathlib import Path
 
-from swashlab.design.certificate import Certificate, certify, parse_range
-from swashlab.design.controller import ControllerParameters, ControllerStructure
-from swashlab.design.evaluation import Design
-from swashlab.models import PlantParameters, thesis
-
-from .common import (
+from swashlab.design.analysis.evaluation import Design
+from swashlab.design.cli.common import (
     add_design_arguments,
     add_param_arguments,
     infer_structure,
     parse_design,
     plant_overrides,
 )
-from .output import print_json, table
+from swashlab.design.cli.output import print_json, table
+from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
+from swashlab.design.robustness.certificate import Certificate, certify, parse_range
+from swashlab.models import PlantParameters, thesis
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -67,8 +66,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _load_record(target: str) -> dict:
-    from swashlab.design.study import load_study
-    from swashlab.design.study_run import load_result
+    from swashlab.design.study.run import load_result
+    from swashlab.design.study.schema import load_study
 
     path = Path(target)
     if path.is_dir():
@@ -85,7 +84,7 @@ def _load_record(target: str) -> dict:
 
 def study_design(target: str) -> Design:
     """The best design of a study record (also records written before ``best.design``)."""
-    from swashlab.design.study_run import design_from_dict
+    from swashlab.design.study.run import design_from_dict
 
     record = _load_record(target)
     best = record.get("best") if isinstance(record, dict) else None

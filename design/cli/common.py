@@ -5,7 +5,11 @@ from __future__ import annotations
 import argparse
 import math
 
-from swashlab.design.controller import DESIGN_ALIASES, ControllerParameters, ControllerStructure
+from swashlab.design.loop.controller import (
+    DESIGN_ALIASES,
+    ControllerParameters,
+    ControllerStructure,
+)
 from swashlab.models.parameters import PlantParameters, parse_assignments
 
 

@@ -5,18 +5,17 @@ from __future__ import annotations
 import argparse
 import math
 
-from swashlab.design.controller import ControllerParameters
-from swashlab.design.evaluation import Design, evaluate
-from swashlab.models import thesis
-
-from .common import (
+from swashlab.design.analysis.evaluation import Design, evaluate
+from swashlab.design.cli.common import (
     add_design_arguments,
     add_param_arguments,
     infer_structure,
     parse_design,
     plant_overrides,
 )
-from .output import print_json, table
+from swashlab.design.cli.output import print_json, table
+from swashlab.design.loop.controller import ControllerParameters
+from swashlab.models import thesis
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -62,7 +61,7 @@ def _run(args: argparse.Namespace) -> int:
         ]
         if given:
             raise ValueError(f"--table: the table fixes the design; drop {given[0]}")
-        from .gaintable import import_table
+        from swashlab.design.cli.gaintable import import_table
 
         return import_table(argparse.Namespace(table=args.table, at=args.at, json=args.json))
     if args.kind is None:

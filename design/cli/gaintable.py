@@ -13,7 +13,7 @@ import argparse
 import math
 import sys
 
-from .output import print_json, table
+from swashlab.design.cli.output import print_json, table
 
 EXIT_NOT_REPRODUCED = 1
 
@@ -62,7 +62,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from swashlab.design.gain_table import load_schedule, run_schedule
+    from swashlab.design.gaintable.table import load_schedule, run_schedule
 
     scheduled = load_schedule(args.file)
     variable = scheduled.schedule.variable
@@ -104,7 +104,7 @@ def _fmt(value) -> str:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from swashlab.design.gain_table import export_table
+    from swashlab.design.gaintable.table import export_table
 
     fmt = args.format
     if fmt is None:
@@ -119,7 +119,7 @@ def _export(args: argparse.Namespace) -> int:
 
 def import_table(args: argparse.Namespace) -> int:
     """``gaintable import``: re-evaluate a table's rows, or one interpolated design (--at)."""
-    from swashlab.design.gain_table import interpolate, load_table, reevaluate
+    from swashlab.design.gaintable.table import interpolate, load_table, reevaluate
 
     data = load_table(args.table)
     if args.at is not None:

@@ -5,14 +5,13 @@ from __future__ import annotations
 import argparse
 import math
 
+from swashlab.design.cli.output import print_json, table
 from swashlab.models.kinematics import (
     SwashplateGeometry,
     fca_displacements_to_pilot,
     pilot_to_fca_displacements,
     swashplate_attitude,
 )
-
-from .output import print_json, table
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -7,11 +7,10 @@ import time
 
 import numpy as np
 
+from swashlab.design.cli.output import print_json, table
 from swashlab.models import KINDS, linear_model, nonlinear_model, parameter_info, thesis
 from swashlab.models.bench import BENCH_SINE_TESTS, run_bench_test
 from swashlab.models.parameters import parse_assignments
-
-from .output import print_json, table
 
 
 def register(sub: argparse._SubParsersAction) -> None:

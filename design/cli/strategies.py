@@ -5,13 +5,12 @@ from __future__ import annotations
 import argparse
 import math
 
-from swashlab.design.controller import ControllerParameters
-from swashlab.design.plots import bode_overlay
-from swashlab.design.strategies import evaluate_strategies, strategies
+from swashlab.design.cli.common import add_param_arguments, plant_overrides
+from swashlab.design.cli.output import print_json, table
+from swashlab.design.loop.controller import ControllerParameters
+from swashlab.design.loop.strategies import evaluate_strategies, strategies
+from swashlab.design.report.bode import bode_overlay
 from swashlab.models import thesis
-
-from .common import add_param_arguments, plant_overrides
-from .output import print_json, table
 
 
 def register(sub: argparse._SubParsersAction) -> None:

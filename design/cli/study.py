@@ -7,9 +7,8 @@ import math
 import sys
 from pathlib import Path
 
-from swashlab.design.study import Study, load_study
-
-from .output import print_json, table
+from swashlab.design.cli.output import print_json, table
+from swashlab.design.study.schema import Study, load_study
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -45,7 +44,7 @@ def _study_or_results(target: str) -> tuple[Study | None, Path]:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from swashlab.design.study_run import run_study
+    from swashlab.design.study.run import run_study
 
     study = load_study(args.file)
     bar = None
@@ -202,7 +201,7 @@ def _fmt(value) -> str:
 
 
 def _show(args: argparse.Namespace) -> int:
-    from swashlab.design.study_run import load_result
+    from swashlab.design.study.run import load_result
 
     _, results = _study_or_results(args.file)
     record = load_result(results)
@@ -215,7 +214,7 @@ def _show(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace) -> int:
     from swashlab.design.report import write_report
-    from swashlab.design.study_run import load_result
+    from swashlab.design.study.run import load_result
 
     pairs = [_study_or_results(f) for f in args.files]
     records = [load_result(results) for _, results in pairs]

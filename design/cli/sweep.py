@@ -6,7 +6,7 @@ import argparse
 import os
 from pathlib import Path
 
-from .output import print_json, table
+from swashlab.design.cli.output import print_json, table
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -83,7 +83,7 @@ def _overrides(items: list[str]) -> dict[str, float]:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from swashlab.design import sweep as sw
+    from swashlab.design.robustness import sweep as sw
 
     design = None
     if args.study:
@@ -122,7 +122,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _print_summary(summary: dict, results: Path) -> None:
-    from swashlab.design.sweep import format_value, json_number, summary_rows
+    from swashlab.design.robustness.sweep import format_value, json_number, summary_rows
 
     s, d, y = summary["sweep"], summary["design"], summary["yield"]
     t = summary["timing"]

@@ -11,8 +11,8 @@ One module per job: :mod:`.document` (blocks rendered to Markdown and HTML), :mo
 :mod:`.writer` (the folder, written atomically).
 """
 
-from .claims import THESIS_CLAIMS, thesis_claims
-from .writer import REPORT_FILES, write_report
+from swashlab.design.report.claims import THESIS_CLAIMS, thesis_claims
+from swashlab.design.report.writer import REPORT_FILES, write_report
 
 __all__ = [
     "REPORT_FILES",

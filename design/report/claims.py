@@ -9,8 +9,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from .document import Doc
-from .reading import KIND_TEXT, finite, fmt, num, record_name, rotor_output, strategy_label
+from swashlab.design.report.document import Doc
+from swashlab.design.report.reading import (
+    KIND_TEXT,
+    finite,
+    fmt,
+    num,
+    record_name,
+    rotor_output,
+    strategy_label,
+)
 
 __all__ = ["THESIS_CLAIMS", "claims_section", "thesis_claims"]
 

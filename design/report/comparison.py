@@ -8,12 +8,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from swashlab.design.report.designs import Entry
+from swashlab.design.report.document import Doc
+from swashlab.design.report.reading import fmt, num, record_name, yes
+from swashlab.design.study.schema import HARDWARE_LIMITS
 from swashlab.models import PlantParameters
-
-from ..study import HARDWARE_LIMITS
-from .designs import Entry
-from .document import Doc
-from .reading import fmt, num, record_name, yes
 
 __all__ = ["metrics_section"]
 

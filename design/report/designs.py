@@ -10,13 +10,10 @@ import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from swashlab.models import PlantParameters
-
-from ..controller import ControllerParameters, ControllerStructure
-from ..evaluation import Design, evaluate
-from ..strategies import Strategy, strategies
-from ..study_run import design_from_dict
-from .reading import (
+from swashlab.design.analysis.evaluation import Design, evaluate
+from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
+from swashlab.design.loop.strategies import Strategy, strategies
+from swashlab.design.report.reading import (
     flat_metrics,
     normalise,
     num,
@@ -25,6 +22,8 @@ from .reading import (
     rotor_output,
     strategy_label,
 )
+from swashlab.design.study.run import design_from_dict
+from swashlab.models import PlantParameters
 
 __all__ = ["Entry", "best_entries", "thesis_strategy_entries"]
 

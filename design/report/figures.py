@@ -12,11 +12,18 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..evaluation import Design
-from ..optimize_optuna import UNSTABLE_PENALTY
-from ..plots import bode_overlay
-from .designs import Entry
-from .reading import OUTPUTS, metric_of, metric_unit, num, record_name, record_study
+from swashlab.design.analysis.evaluation import Design
+from swashlab.design.optimise.search import UNSTABLE_PENALTY
+from swashlab.design.report.bode import bode_overlay
+from swashlab.design.report.designs import Entry
+from swashlab.design.report.reading import (
+    OUTPUTS,
+    metric_of,
+    metric_unit,
+    num,
+    record_name,
+    record_study,
+)
 
 __all__ = ["bode_figure", "history_figure", "pareto_figure"]
 

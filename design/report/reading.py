@@ -11,10 +11,9 @@ import json
 import math
 from typing import Any
 
+from swashlab.design.analysis.evaluation import L_PER_MIN
 from swashlab.design.cli.output import to_jsonable
-
-from ..evaluation import L_PER_MIN
-from ..study import METRICS
+from swashlab.design.study.schema import METRICS
 
 __all__ = [
     "KIND_TEXT",

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from .document import Doc
-from .reading import fmt, record_name, yes
+from swashlab.design.report.document import Doc
+from swashlab.design.report.reading import fmt, record_name, yes
 
 __all__ = ["robust_section"]
 

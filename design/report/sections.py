@@ -8,11 +8,19 @@ import math
 from collections.abc import Sequence
 
 from swashlab.design.cli.common import DESIGN_ALIASES
+from swashlab.design.loop.controller import controller_parameter_info
+from swashlab.design.report.document import Doc
+from swashlab.design.report.reading import (
+    KIND_TEXT,
+    fmt,
+    metric_of,
+    metric_unit,
+    num,
+    record_name,
+    record_study,
+    yes,
+)
 from swashlab.models.parameters import parameter_info
-
-from ..controller import controller_parameter_info
-from .document import Doc
-from .reading import KIND_TEXT, fmt, metric_of, metric_unit, num, record_name, record_study, yes
 
 __all__ = ["best_section", "model_section", "optimizer_section", "provenance_section"]
 

@@ -13,15 +13,20 @@ import tempfile
 from importlib import metadata
 from pathlib import Path
 
-from ..study_run import write_json_atomic
-from .claims import claims_section
-from .comparison import metrics_section
-from .designs import best_entries, thesis_strategy_entries
-from .document import Doc
-from .figures import bode_figure, history_figure, pareto_figure
-from .reading import normalise, record_name, record_study
-from .robustness import robust_section
-from .sections import best_section, model_section, optimizer_section, provenance_section
+from swashlab.design.report.claims import claims_section
+from swashlab.design.report.comparison import metrics_section
+from swashlab.design.report.designs import best_entries, thesis_strategy_entries
+from swashlab.design.report.document import Doc
+from swashlab.design.report.figures import bode_figure, history_figure, pareto_figure
+from swashlab.design.report.reading import normalise, record_name, record_study
+from swashlab.design.report.robustness import robust_section
+from swashlab.design.report.sections import (
+    best_section,
+    model_section,
+    optimizer_section,
+    provenance_section,
+)
+from swashlab.design.study.run import write_json_atomic
 
 __all__ = ["REPORT_FILES", "write_report"]
 

@@ -1,0 +1,118 @@
+"""Parameter-range robustness sweeps: one design, many plants, the spread of its metrics.
+
+A sweep file (TOML, ``docs/sweep-format.md``) names a design (a study's best design, or one
+given inline), ranges of plant (or servo) parameters and a sampler. :func:`run_sweep` draws the
+samples (the nominal design is always sample 0), evaluates them in chunks, streams every chunk
+to ``samples.parquet`` (one row group per chunk) and writes ``summary.json`` / ``summary.md``
+(stable fraction, yield against the study's constraints, worst cases, percentiles, the nominal
+sample) and plots, all atomically.
+
+Two engines: ``"batch"`` is :class:`~swashlab.design.analysis.batch.BatchEvaluator` as it is;
+``"fast"`` (default, about five times faster) is :class:`SweepEvaluator`, which computes only
+what a sweep reports, shares one eigen-decomposition of the closed loop per sample between the
+rotor channel's metrics (:mod:`swashlab.design.analysis.batch_metrics`' certified modal algorithm, so
+identical numbers), the usage amplitudes and the phase margin, and builds the matrices with
+compiled C (:mod:`swashlab.design.analysis.compiled`). They agree to 1e-9 (tests) except where
+BatchEvaluator's 90-point margin grid misses a gain crossover; the fast engine brackets every
+one and matches :func:`~swashlab.design.analysis.evaluation.evaluate`.
+
+The modules, one job each: :mod:`.schema` (the file's tables), :mod:`.resolve` (design and
+ranges from study, gain table, inline values and ``--set``), :mod:`.spec` (:class:`Sweep`,
+:func:`load_sweep`), :mod:`.sampling`, :mod:`.channels` and :mod:`.evaluator` (the fast
+engine), :mod:`.engine` (either engine behind one call), :mod:`.constraints` (yield on
+arrays), :mod:`.accumulate` (Parquet streaming), :mod:`.run` (:func:`run_sweep`),
+:mod:`.summary` (JSON/Markdown records) and :mod:`.plots`.
+
+>>> sweep = Sweep.from_dict({
+...     "sweep": {"name": "demo", "samples": 64},
+...     "design": {"kind": "2mass", "values": {"K_ls": 0.147}},
+...     "ranges": {"rotor_mass": {"pct": 30}},
+... })
+>>> [round(v, 3) for v in sweep.ranges["rotor_mass"]]
+[38.538, 71.57]
+>>> bad = {**sweep.plan.to_dict(), "ranges": {"rotor_mass": [20.0, 10.0]}}
+>>> try:
+...     Sweep.from_dict(bad)
+... except StudyError as exc:
+...     print(exc)
+<dict>: ranges.rotor_mass: low must be below high (20.0 >= 10.0)
+"""
+
+from __future__ import annotations
+
+from swashlab.design.robustness.sweep.engine import Engine, metric_columns
+from swashlab.design.robustness.sweep.evaluator import SweepEvaluator
+from swashlab.design.robustness.sweep.plots import (
+    DEFAULT_HEATMAP,
+    HISTOGRAMS,
+    check_heatmap,
+    default_heatmap,
+    heatmap_from_samples,
+    heatmap_name,
+    plot_heatmap,
+)
+from swashlab.design.robustness.sweep.run import run_sweep
+from swashlab.design.robustness.sweep.sampling import sample_unit, scale_unit
+from swashlab.design.robustness.sweep.schema import (
+    MAX_ROWS,
+    SAMPLERS,
+    DesignTable,
+    Range,
+    RangeSpec,
+    Sampler,
+    SweepFile,
+    SweepInfo,
+)
+from swashlab.design.robustness.sweep.spec import Sweep, load_sweep
+from swashlab.design.robustness.sweep.summary import (
+    SAMPLES_FILE,
+    SUMMARY_FILE,
+    SUMMARY_LABELS,
+    SUMMARY_METRICS,
+    format_value,
+    json_number,
+    load_summary,
+    matches,
+    summary_markdown,
+    summary_rows,
+    write_summary,
+)
+from swashlab.design.study.schema import StudyError
+
+__all__ = [
+    "DEFAULT_HEATMAP",
+    "HISTOGRAMS",
+    "MAX_ROWS",
+    "SAMPLERS",
+    "SAMPLES_FILE",
+    "SUMMARY_FILE",
+    "SUMMARY_LABELS",
+    "SUMMARY_METRICS",
+    "DesignTable",
+    "Engine",
+    "Range",
+    "RangeSpec",
+    "Sampler",
+    "StudyError",
+    "Sweep",
+    "SweepEvaluator",
+    "SweepFile",
+    "SweepInfo",
+    "check_heatmap",
+    "default_heatmap",
+    "format_value",
+    "heatmap_from_samples",
+    "heatmap_name",
+    "json_number",
+    "load_summary",
+    "load_sweep",
+    "matches",
+    "metric_columns",
+    "plot_heatmap",
+    "run_sweep",
+    "sample_unit",
+    "scale_unit",
+    "summary_markdown",
+    "summary_rows",
+    "write_summary",
+]
