@@ -31,6 +31,7 @@ from swashlab.design.optimise.search import (
 )
 from swashlab.design.study.run import StudyContext, ipopt_problem, run_study
 from swashlab.design.study.schema import Study, load_study
+from swashlab.models.units import M3_PER_S_TO_L_PER_MIN
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 
@@ -81,7 +82,7 @@ def baseline(study_file: Path, start: np.ndarray, target_hz: float) -> tuple[flo
             warnings.simplefilter("ignore")
             pm = control.stability_margins(loop)[1]
         w = 2 * np.pi * bw
-        flow = abs(sys["Q_L", "x_i"](1j * w)) * 0.01 * 6e4
+        flow = abs(sys["Q_L", "x_i"](1j * w)) * 0.01 * M3_PER_S_TO_L_PER_MIN
         return bw, peak, pm, flow
 
     def objective(u):

@@ -63,10 +63,14 @@ COMMANDS: tuple[tuple[str, ...], ...] = (
 )
 
 PYTHON_EXAMPLE = """
-from swashlab.models import thesis, linear_model
-from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
-from swashlab.design.analysis.evaluation import Design, evaluate
-from swashlab.design.analysis.batch import BatchEvaluator
+try:  # the layout after issue 9
+    from swashlab.design import (BatchEvaluator, ControllerParameters, ControllerStructure,
+                                 Design, evaluate)
+except ImportError:  # the flat layout before it
+    from swashlab.design.batch import BatchEvaluator
+    from swashlab.design.controller import ControllerParameters, ControllerStructure
+    from swashlab.design.evaluation import Design, evaluate
+from swashlab.models import linear_model, thesis
 params = thesis(rotor_stiffness=1.5e4)
 ss = linear_model("3mass").numeric(params)
 print(ss.to_control())
@@ -85,7 +89,8 @@ MASKS: tuple[tuple[re.Pattern[str], str], ...] = (
     (re.compile(r"\"(wall_time_s|elapsed_s|seconds|duration_s|time_s|wall_s)\": [0-9.e+-]+"),
      r'"\1": <dur>'),
     (re.compile(r"\"(swashlab|casadi|numpy|scipy|optuna|control|cvxpy|python|platform|"
-                r"pyarrow|matplotlib|pydantic|host|machine|code_sha256|source_sha256)\": \"[^\"]*\""),
+                r"pyarrow|matplotlib|pydantic|host|machine|code_sha256|"
+                r"source_sha256)\": \"[^\"]*\""),
      r'"\1": <v>'),
     (re.compile(r"/[\w./-]*golden[\w./-]*"), "<path>"),
 )

@@ -44,6 +44,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .errors import BadInput
+
 __all__ = [
     "BENCH_STEP_TESTS",
     "DEFAULT_GEOMETRY",
@@ -80,11 +82,11 @@ class SwashplateGeometry:
         for name, unit in (("side_length", " m"), ("lever_ratio_b_over_a", "")):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ValueError(f"parameter {name}: must be a number, got {value!r}")
+                raise BadInput(f"parameter {name}: must be a number, got {value!r}")
             if not math.isfinite(value):
-                raise ValueError(f"parameter {name}: must be finite, got {value!r}")
+                raise BadInput(f"parameter {name}: must be finite, got {value!r}")
             if value <= 0:
-                raise ValueError(f"parameter {name}: must be > 0{unit}, got {value!r}")
+                raise BadInput(f"parameter {name}: must be > 0{unit}, got {value!r}")
 
     @property
     def circumradius(self) -> float:
@@ -154,7 +156,7 @@ def _finite(name: str, value: ArrayLike) -> FloatArray:
     """``value`` as a float array, rejecting NaN/inf with a message naming the input."""
     arr = np.asarray(value, dtype=np.float64)
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"input {name}: must be finite, got {value!r}")
+        raise BadInput(f"input {name}: must be finite, got {value!r}")
     return arr
 
 
@@ -162,7 +164,7 @@ def _per_fca(name: str, value: ArrayLike) -> FloatArray:
     """``value`` as a finite float array with the three FCAs (F, L, R) on its first axis."""
     arr = _finite(name, value)
     if arr.ndim == 0 or arr.shape[0] != 3:
-        raise ValueError(
+        raise BadInput(
             f"input {name}: first axis must hold the 3 FCAs (F, L, R), got shape {arr.shape}"
         )
     return arr
@@ -225,7 +227,7 @@ def _asin_checked(
     """asin(arg), raising when |arg| > 1: displacements too large for the plate geometry."""
     worst = float(np.max(np.abs(arg)))
     if worst > 1.0:
-        raise ValueError(
+        raise BadInput(
             f"{name}: asin argument {formula} reaches {worst:.6g} > 1 - FCA displacements are "
             f"impossible for side_length {geometry.side_length} m"
         )

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .errors import BadInput
 from .parameters import PlantParameters
 from .system import Signal
 
@@ -73,7 +74,7 @@ class StateSpaceData:
 def _find(signals: tuple[Signal, ...], name: str, group: str) -> int:
     names = [s.name for s in signals]
     if name not in names:
-        raise ValueError(f"{group} {name!r}: unknown; expected one of {', '.join(names)}")
+        raise BadInput(f"{group} {name!r}: unknown; expected one of {', '.join(names)}")
     return names.index(name)
 
 
@@ -96,7 +97,7 @@ class LinearModel:
         """The numeric parameter vector: the plant's datasheet, then ``extra`` values in order."""
         vector = np.concatenate([params.vector(), *[np.asarray(e, float) for e in extra]])
         if vector.size != len(self.parameter_names):
-            raise ValueError(
+            raise BadInput(
                 f"{self.name}: {vector.size} parameter values for {len(self.parameter_names)}"
             )
         return vector

@@ -18,19 +18,65 @@ ValueError: parameter rotor_mass: must be > 0 kg, got -1.0
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar, Self
+
+from .errors import BadInput
+from .units import L_PER_MIN_TO_M3_PER_S
 
 __all__ = [
     "ParameterInfo",
+    "ParameterSet",
     "PlantParameters",
     "parameter_info",
+    "parse_assignments",
+    "suggest",
     "thesis",
 ]
 
-L_PER_MIN = 1e-3 / 60.0  # m³/s per L/min
+
+class ParameterSet:
+    """Base of the frozen dataclasses of float parameters (plant, controller): their names in
+    declaration order (the layout of the models' parameter vector) and validated copies."""
+
+    UNKNOWN: ClassVar[str] = "unknown parameter name"
+    """What an unknown name is told: ``parameter NAME: <UNKNOWN>``."""
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """All parameter names, in declaration (datasheet) order."""
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def check_names(cls, names: Iterable[str]) -> None:
+        """:class:`BadInput` naming the first (sorted) of ``names`` that is not a parameter."""
+        unknown = sorted(set(names) - set(cls.names()))
+        if unknown:
+            raise BadInput(
+                f"parameter {unknown[0]}: {cls.UNKNOWN}{suggest(unknown[0], cls.names())}"
+            )
+
+    def replace(self, **changes: float) -> Self:
+        """A copy with some values changed; an unknown name is an error naming it."""
+        self.check_names(changes)
+        return dataclasses.replace(self, **{k: float(v) for k, v in changes.items()})
+
+    def as_dict(self) -> dict[str, float]:
+        """Name -> value, in :meth:`names` order."""
+        return {name: getattr(self, name) for name in self.names()}
+
+    def vector(self) -> list[float]:
+        """Values in :meth:`names` order, the layout of the models' symbolic parameter vector."""
+        return [getattr(self, name) for name in self.names()]
+
+
+def suggest(name: str, candidates: Iterable[str]) -> str:
+    """`` (did you mean X?)`` for the closest of ``candidates`` to a mistyped name, or nothing."""
+    close = difflib.get_close_matches(name, sorted(candidates), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]}?)" if close else ""
 
 
 def _p(unit: str, meaning: str, source: str, *, positive: bool = True, nonneg: bool = False) -> Any:
@@ -59,7 +105,7 @@ class ParameterInfo:
 
 
 @dataclass(frozen=True)
-class PlantParameters:
+class PlantParameters(ParameterSet):
     """Physical parameters of one flight control actuator and its rotor load (SI units).
 
     Build it with :func:`thesis` and change it with :meth:`replace`; both validate every value.
@@ -176,41 +222,21 @@ class PlantParameters:
         for info in parameter_info():
             value = getattr(self, info.name)
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ValueError(f"parameter {info.name}: must be a number, got {value!r}")
+                raise BadInput(f"parameter {info.name}: must be a number, got {value!r}")
             if not math.isfinite(value):
-                raise ValueError(f"parameter {info.name}: must be finite, got {value!r}")
+                raise BadInput(f"parameter {info.name}: must be finite, got {value!r}")
             if info.positive and value <= 0:
-                raise ValueError(f"parameter {info.name}: must be > 0 {info.unit}, got {value!r}")
+                raise BadInput(f"parameter {info.name}: must be > 0 {info.unit}, got {value!r}")
             if info.nonneg and value < 0:
-                raise ValueError(f"parameter {info.name}: must be >= 0 {info.unit}, got {value!r}")
+                raise BadInput(f"parameter {info.name}: must be >= 0 {info.unit}, got {value!r}")
         if self.supply_pressure <= self.tank_pressure:
-            raise ValueError(
+            raise BadInput(
                 f"parameter supply_pressure: must exceed tank_pressure ({self.tank_pressure} Pa), "
                 f"got {self.supply_pressure}"
             )
 
-    # --- construction -----------------------------------------------------------------------
-    @classmethod
-    def names(cls) -> tuple[str, ...]:
-        """All parameter names, in datasheet order."""
-        return tuple(f.name for f in dataclasses.fields(cls))
-
-    def replace(self, **changes: float) -> PlantParameters:
-        """A copy with some values changed; an unknown name is an error naming it."""
-        unknown = sorted(set(changes) - set(self.names()))
-        if unknown:
-            raise ValueError(f"parameter {unknown[0]}: unknown parameter name")
-        return dataclasses.replace(self, **{k: float(v) for k, v in changes.items()})
-
-    def as_dict(self) -> dict[str, float]:
-        return {name: getattr(self, name) for name in self.names()}
-
     def __iter__(self) -> Iterator[tuple[str, float]]:
         return iter(self.as_dict().items())
-
-    def vector(self) -> list[float]:
-        """Values in :meth:`names` order, the layout of the models' symbolic parameter vector."""
-        return [getattr(self, name) for name in self.names()]
 
     # --- derived quantities -----------------------------------------------------------------
     @property
@@ -313,7 +339,7 @@ def thesis(**overrides: float) -> PlantParameters:
         "tank_pressure": tank,
         "bulk_modulus": bulk_modulus,
         "fluid_density": density,
-        "pump_flow": 59.2 * L_PER_MIN,
+        "pump_flow": 59.2 * L_PER_MIN_TO_M3_PER_S,
         "fca_count": 3.0,
         "discharge_coefficient": cd,
         "valve_area_gradient": width,
@@ -349,9 +375,7 @@ def thesis(**overrides: float) -> PlantParameters:
         "blade_damping": _damper_for(blade_mass, blade_stiffness, ROTOR_DAMPING_RATIO),
         "end_stop_stiffness": 1e8,
     }
-    unknown = sorted(set(overrides) - set(values))
-    if unknown:
-        raise ValueError(f"parameter {unknown[0]}: unknown parameter name")
+    PlantParameters.check_names(overrides)
     values.update({k: float(v) for k, v in overrides.items()})
     return PlantParameters(**values)
 
@@ -363,11 +387,11 @@ def parse_assignments(items: Mapping[str, str] | list[str]) -> dict[str, float]:
     known = set(PlantParameters.names())
     for name, text in pairs:
         if name not in known:
-            raise ValueError(f"parameter {name}: unknown parameter name")
+            raise BadInput(f"parameter {name}: unknown parameter name{suggest(name, known)}")
         try:
             value = float(text)
         except ValueError:
-            raise ValueError(f"parameter {name}: {text!r} is not a number") from None
+            raise BadInput(f"parameter {name}: {text!r} is not a number") from None
         out[name] = value
     return out
 
@@ -375,5 +399,5 @@ def parse_assignments(items: Mapping[str, str] | list[str]) -> dict[str, float]:
 def _split(item: str) -> tuple[str, str]:
     name, sep, text = item.partition("=")
     if not sep or not name.strip():
-        raise ValueError(f"parameter {item!r}: expected NAME=VALUE")
+        raise BadInput(f"parameter {item!r}: expected NAME=VALUE")
     return name.strip(), text.strip()

@@ -31,8 +31,10 @@ from typing import Literal
 import casadi as ca
 
 from . import hydraulics as hyd
+from .errors import BadInput
 from .linear import LinearModel
 from .system import ParameterSymbols, Signal, Sym, SymbolicSystem, parameter_symbols
+from .units import POSITION_SCALE, PRESSURE_SCALE, VELOCITY_SCALE
 
 __all__ = [
     "KINDS",
@@ -40,16 +42,26 @@ __all__ = [
     "build",
     "linear_model",
     "nonlinear_model",
+    "position_outputs",
+    "rotor_output",
 ]
 
 PlantKind = Literal["1mass", "2mass", "3mass"]
 Loop = Literal["open", "closed"]
 KINDS: tuple[PlantKind, ...] = ("1mass", "2mass", "3mass")
 
-POSITION_SCALE = 1e-2  # m: states in cm
-VELOCITY_SCALE = 1e-1  # m/s: states in dm/s
-PRESSURE_SCALE = 1e7  # Pa: states in 100 bar
 COULOMB_VELOCITY = 1e-3  # m/s: tanh smoothing of Coulomb friction
+
+
+def rotor_output(kind: PlantKind) -> str:
+    """The output the rotor's motion is read on: ``x_R``, or the piston's ``x_p`` for the
+    1-mass model (it has no rotor mass)."""
+    return "x_p" if kind == "1mass" else "x_R"
+
+
+def position_outputs(kind: PlantKind) -> tuple[str, ...]:
+    """The position outputs of a controlled plant: ``x_p``, and ``x_R`` where there is a rotor."""
+    return ("x_p",) if kind == "1mass" else ("x_p", "x_R")
 
 
 @dataclass(frozen=True)
@@ -82,7 +94,7 @@ def _bodies(kind: PlantKind) -> tuple[tuple[_Body, ...], tuple[_Link, ...]]:
             _Link(lambda p: p.swashplate_stiffness, lambda p: p.swashplate_damping),
             _Link(lambda p: p.blade_stiffness, lambda p: p.blade_damping),
         )
-    raise ValueError(f"model kind: unknown {kind!r}; expected one of {', '.join(KINDS)}")
+    raise BadInput(f"model kind: unknown {kind!r}; expected one of {', '.join(KINDS)}")
 
 
 def _chain_accelerations(
@@ -182,10 +194,10 @@ def build(
     """
     _bodies(kind)
     if loop not in ("open", "closed"):
-        raise ValueError(f"loop: unknown {loop!r}; expected 'open' or 'closed'")
+        raise BadInput(f"loop: unknown {loop!r}; expected 'open' or 'closed'")
     builder = {"linear": _linear_hydraulics, "nonlinear": _nonlinear_hydraulics}.get(hydraulics)
     if builder is None:
-        raise ValueError(f"hydraulics: unknown {hydraulics!r}; expected 'linear' or 'nonlinear'")
+        raise BadInput(f"hydraulics: unknown {hydraulics!r}; expected 'linear' or 'nonlinear'")
     mech = _mechanical_signals(kind)
     pressure_signals, hydraulic = builder()
     states = (*mech, *pressure_signals)

@@ -17,10 +17,11 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
+from .errors import BadInput
 from .parameters import PlantParameters
 from .system import SymbolicSystem
 
-__all__ = ["InputSignal", "Simulation", "equilibrium", "simulate"]
+__all__ = ["InputSignal", "Simulation", "equilibrium", "null_state", "simulate"]
 
 
 @dataclass(frozen=True)
@@ -35,9 +36,9 @@ class InputSignal:
         for name in ("offset", "amplitude", "frequency_hz"):
             value = getattr(self, name)
             if not np.isfinite(value):
-                raise ValueError(f"input signal {name}: must be finite, got {value!r}")
+                raise BadInput(f"input signal {name}: must be finite, got {value!r}")
         if self.frequency_hz < 0:
-            raise ValueError(f"input signal frequency_hz: must be >= 0, got {self.frequency_hz}")
+            raise BadInput(f"input signal frequency_hz: must be >= 0, got {self.frequency_hz}")
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         return self.offset + self.amplitude * np.sin(2 * np.pi * self.frequency_hz * t)
@@ -61,7 +62,7 @@ class Simulation:
 def _signal_vector(system: SymbolicSystem, signals: Mapping[str, InputSignal]) -> np.ndarray:
     unknown = sorted(set(signals) - set(system.input_names))
     if unknown:
-        raise ValueError(f"input {unknown[0]}: unknown; expected one of {system.input_names}")
+        raise BadInput(f"input {unknown[0]}: unknown; expected one of {system.input_names}")
     rows = [signals.get(name, InputSignal()) for name in system.input_names]
     return np.array([[s.offset, s.amplitude, s.frequency_hz] for s in rows]).T.ravel()
 
@@ -139,7 +140,7 @@ def simulate(
     """
     grid = tuple(float(t) for t in time)
     if len(grid) < 2 or np.any(np.diff(grid) <= 0):
-        raise ValueError("time: must be at least two strictly increasing values")
+        raise BadInput("time: must be at least two strictly increasing values")
     u0 = np.zeros(len(system.inputs))
     for name, value in (initial_input or {}).items():
         u0[system.index("inputs", name)] = value

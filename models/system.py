@@ -20,12 +20,13 @@ from typing import TYPE_CHECKING
 
 import casadi as ca
 
+from .errors import BadInput
 from .parameters import PlantParameters
 
 if TYPE_CHECKING:
     from .linear import LinearModel
 
-__all__ = ["Signal", "SymbolicSystem", "parameter_symbols"]
+__all__ = ["ParameterSymbols", "Signal", "Sym", "SymbolicSystem", "parameter_symbols"]
 
 Sym = type[ca.SX] | type[ca.MX]
 
@@ -92,11 +93,11 @@ class SymbolicSystem:
             ("y", self.y, self.outputs),
         ):
             if vector.shape != (len(signals), 1):
-                raise ValueError(
+                raise BadInput(
                     f"{self.name}: {label} has shape {vector.shape}, expected ({len(signals)}, 1)"
                 )
         if self.p.shape != (len(self.parameter_names), 1):
-            raise ValueError(
+            raise BadInput(
                 f"{self.name}: p has shape {self.p.shape}, "
                 f"expected ({len(self.parameter_names)}, 1)"
             )
@@ -104,7 +105,7 @@ class SymbolicSystem:
             names = [s.name for s in group]
             duplicate = next((n for n in names if names.count(n) > 1), None)
             if duplicate:
-                raise ValueError(f"{self.name}: signal name {duplicate!r} appears twice")
+                raise BadInput(f"{self.name}: signal name {duplicate!r} appears twice")
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -126,7 +127,7 @@ class SymbolicSystem:
         """Position of signal ``name`` in ``group`` ('states', 'inputs' or 'outputs')."""
         names = [s.name for s in getattr(self, group)]
         if name not in names:
-            raise ValueError(f"{self.name}: no {group[:-1]} named {name!r}; have {names}")
+            raise BadInput(f"{self.name}: no {group[:-1]} named {name!r}; have {names}")
         return names.index(name)
 
     @cached_property

@@ -18,32 +18,38 @@ amplitudes from batched complex solves. :func:`evaluate_batch` agrees with
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from swashlab.design.analysis.batch_metrics import batch_frequency_metrics
-from swashlab.design.analysis.modal import direct_response, phase_margins_from_t
+from swashlab.design.analysis import metrics
+from swashlab.design.analysis.batch_metrics import channel_metrics
+from swashlab.design.analysis.contract import Evaluator, evaluator_keys
+from swashlab.design.analysis.modal import ModalStack, phase_from_dc, phase_margins_from_t
+from swashlab.design.analysis.registry import REGISTRY
+from swashlab.design.analysis.threads import one_blas_thread
 from swashlab.design.loop.architecture import controlled_linear_model
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
 from swashlab.models import PlantParameters
-from swashlab.models.plants import PlantKind
+from swashlab.models.errors import BadInput
+from swashlab.models.plants import PlantKind, position_outputs
+from swashlab.models.reads import check_overrides, check_parameters
+from swashlab.models.units import M3_PER_S_TO_L_PER_MIN
+
+if TYPE_CHECKING:
+    import casadi as ca
+
+    from swashlab.models.linear import LinearModel
 
 __all__ = ["BatchEvaluator", "value_matrix", "variable_index"]
 
-L_PER_MIN = 6e4
-USAGE = {
-    "x_v": "spool_opening_m",
-    "Q_L": "flow_l_per_min",
-    "x_p": "piston_travel_m",
-    "x_SCA": "sca_travel_m",
-    "x_fbact": "feedback_actuator_travel_m",
-}
+USAGE = REGISTRY.usage
+"""Usage signal -> its ``sine.<key>`` (the registry's)."""
 
 
 def stack_sparse(
-    matrix, n_samples: int, pattern: tuple[np.ndarray, np.ndarray, tuple]
+    matrix: ca.DM, n_samples: int, pattern: tuple[np.ndarray, np.ndarray, tuple]
 ) -> np.ndarray:
     """casadi's map horzcats the N results: (r, N·c) sparse -> (N, r, c) dense.
 
@@ -56,7 +62,7 @@ def stack_sparse(
     return out
 
 
-def sparsity_patterns(function) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
+def sparsity_patterns(function: ca.Function) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
     """(rows, cols, shape) of every output of a casadi Function, for :func:`stack_sparse`."""
     patterns = []
     for i in range(function.n_out()):
@@ -66,45 +72,11 @@ def sparsity_patterns(function) -> list[tuple[np.ndarray, np.ndarray, tuple]]:
     return patterns
 
 
-MODAL_COND_MAX = 1e8
-
-
-class _Modal:
-    """Eigen-decomposition of a stack of A matrices, to evaluate G(jw) = d + Σ r/(jw − λ).
-
-    Samples whose eigenvector matrix is ill conditioned (near-defective A) are evaluated by
-    direct solves instead, so every value is accurate to ~1e-12 relative.
-    """
-
-    def __init__(self, a: np.ndarray) -> None:
-        self.a = a
-        self.lam, self.v = np.linalg.eig(a)
-        self.w = np.linalg.inv(self.v)
-        cond = np.linalg.norm(self.v, axis=(1, 2)) * np.linalg.norm(self.w, axis=(1, 2))
-        self.direct = ~(cond < MODAL_COND_MAX)
-
-    def residues(self, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-        return np.einsum("ij,ijk->ik", c, self.v) * np.einsum("ijk,ik->ij", self.w, b)
-
-    def response(self, b, c, d, w: np.ndarray, residues=None) -> np.ndarray:
-        """G(jw) for w of shape (N,) or (N, m), rad/s."""
-        r = self.residues(b, c) if residues is None else residues
-        w2 = w if w.ndim == 2 else w[:, None]
-        g = d[:, None] + np.sum(
-            r[:, None, :] / (1j * w2[:, :, None] - self.lam[:, None, :]), axis=2
-        )
-        if np.any(self.direct):
-            idx = np.flatnonzero(self.direct)
-            for j in range(w2.shape[1]):
-                g[idx, j] = direct_response(self.a[idx], b[idx], c[idx], d[idx], w2[idx, j])
-        return g if w.ndim == 2 else g[:, 0]
-
-
 def variable_index(parameter_names: Sequence[str], variables: Sequence[str]) -> np.ndarray:
     """Positions of ``variables`` in a model's parameter vector; names the first unknown one."""
     unknown = [v for v in variables if v not in parameter_names]
     if unknown:
-        raise ValueError(f"design variable {unknown[0]}: not a parameter of the model")
+        raise BadInput(f"design variable {unknown[0]}: not a parameter of the model")
     return np.array([list(parameter_names).index(v) for v in variables], dtype=int)
 
 
@@ -112,16 +84,16 @@ def value_matrix(values: np.ndarray, variables: Sequence[str]) -> np.ndarray:
     """``values`` as a finite (N, len(variables)) float array, or a ValueError saying why."""
     values = np.atleast_2d(np.asarray(values, dtype=float))
     if values.shape[1] != len(variables):
-        raise ValueError(
+        raise BadInput(
             f"values: expected {len(variables)} columns ({', '.join(variables)}),"
             f" got {values.shape[1]}"
         )
     if not np.all(np.isfinite(values)):
-        raise ValueError("values: must be finite")
+        raise BadInput("values: must be finite")
     return values
 
 
-class BatchEvaluator:
+class BatchEvaluator(Evaluator):
     """Evaluate designs that differ in ``variables`` (plant or controller parameter names).
 
     Parameters
@@ -138,24 +110,33 @@ class BatchEvaluator:
         controller: ControllerParameters,
         variables: Sequence[str],
     ) -> None:
+        check_parameters(kind, params)
+        check_overrides(kind, [v for v in variables if v in PlantParameters.names()])
         self.kind = kind
         self.model = controlled_linear_model(kind, structure)
         self.broken = controlled_linear_model(kind, structure, break_at_valve=True)
         self.variables = tuple(variables)
         self.index = variable_index(self.model.parameter_names, variables)
         self.base = self.model.parameter_vector(params, controller.vector())
-        self.outputs = ("x_p",) if kind == "1mass" else ("x_p", "x_R")
+        self.outputs = position_outputs(kind)
         self.rotor_output = self.outputs[-1]
         self._maps: dict[tuple[int, int], object] = {}
         self._patterns: dict[int, list] = {}
 
+    @property
+    def keys(self) -> tuple[str, ...]:
+        """The keys :meth:`evaluate` returns with its default options."""
+        names = {s.name for s in self.model.outputs}
+        return evaluator_keys(self.outputs, [k for s, k in USAGE.items() if s in names])
+
     def parameter_matrix(self, values: np.ndarray) -> np.ndarray:
+        """The model's parameter vector per row of ``values``: (n_parameters, N)."""
         values = value_matrix(values, self.variables)
         p = np.repeat(self.base[:, None], values.shape[0], axis=1)
         p[self.index, :] = values.T
         return p
 
-    def _matrices(self, model, p: np.ndarray):
+    def _matrices(self, model: LinearModel, p: np.ndarray) -> list[np.ndarray]:
         n = p.shape[1]
         key = (id(model), n)
         if key not in self._maps:
@@ -165,6 +146,7 @@ class BatchEvaluator:
             stack_sparse(m, n, pat) for m, pat in zip(self._maps[key](p), patterns, strict=True)
         ]
 
+    @one_blas_thread
     def evaluate(
         self,
         values: np.ndarray,
@@ -201,32 +183,32 @@ class BatchEvaluator:
         ]
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
-    def _evaluate_chunk(self, values, margins, usage, amplitude, phase_hz, usage_hz=None):
+    def _evaluate_chunk(
+        self,
+        values: np.ndarray,
+        margins: bool,
+        usage: bool,
+        amplitude: float,
+        phase_hz: float,
+        usage_hz: Callable[[dict[str, np.ndarray]], np.ndarray] | None = None,
+    ) -> dict[str, np.ndarray]:
         p = self.parameter_matrix(values)
         a, b, c, d = self._matrices(self.model, p)
         out_names = [s.name for s in self.model.outputs]
         i_x = [s.name for s in self.model.inputs].index("x_i")
         result: dict[str, np.ndarray] = {}
-        stable = None
-        modal = _Modal(a)
+        modal = ModalStack(a)
+        stable = modal.stable
+        result["stable"] = stable
+        result["max_real_pole"] = modal.max_real_pole
         for output in self.outputs:
             o = out_names.index(output)
-            fm = batch_frequency_metrics(a, b[:, :, i_x], c[:, o, :], d[:, o, i_x])
-            stable = fm.stable if stable is None else stable
-            result["stable"] = fm.stable
-            result["max_real_pole"] = fm.max_real_pole
-            for key in (
-                "dc_gain",
-                "bandwidth_hz",
-                "upper_bandwidth_hz",
-                "peak_db",
-                "peak_hz",
-                "has_peak",
-            ):
-                result[f"{output}.{key}"] = np.asarray(getattr(fm, key))
-            phase = self._phase_from_dc(
-                modal, b[:, :, i_x], c[:, o, :], d[:, o, i_x], fm.dc_gain, phase_hz
-            )
+            bo, co, do = b[:, :, i_x], c[:, o, :], d[:, o, i_x]
+            fm, _ = channel_metrics(modal, bo, co, do)
+            for key in REGISTRY.channel_keys:
+                result[f"{output}.{key}"] = fm[key]
+            r = modal.residues(bo, co)
+            phase = phase_from_dc(modal, r, bo, co, do, fm["dc_gain"], phase_hz)
             result[f"{output}.phase_deg"] = np.where(stable, phase, np.nan)
         if usage:
             f_b = result[f"{self.rotor_output}.bandwidth_hz"]
@@ -237,6 +219,7 @@ class BatchEvaluator:
             result["phase_margin_deg"] = self._phase_margin(p, modal, stable)
         return result
 
+    @one_blas_thread
     def usage(
         self,
         values: np.ndarray,
@@ -256,13 +239,22 @@ class BatchEvaluator:
         parts = []
         for i in range(0, values.shape[0], chunk):
             a, b, c, d = self._matrices(self.model, self.parameter_matrix(values[i : i + chunk]))
-            modal = _Modal(a)
+            modal = ModalStack(a)
             f = frequency_hz[i : i + chunk]
-            stable = np.max(modal.lam.real, axis=1) < 0
-            parts.append(self._usage(modal, b, c, d, stable & np.isfinite(f), f, amplitude_m))
+            ok = modal.stable & np.isfinite(f)
+            parts.append(self._usage(modal, b, c, d, ok, f, amplitude_m))
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
-    def _usage(self, modal, b, c, d, ok, f_hz, amplitude) -> dict[str, np.ndarray]:
+    def _usage(
+        self,
+        modal: ModalStack,
+        b: np.ndarray,
+        c: np.ndarray,
+        d: np.ndarray,
+        ok: np.ndarray,
+        f_hz: np.ndarray,
+        amplitude: float,
+    ) -> dict[str, np.ndarray]:
         out_names = [s.name for s in self.model.outputs]
         i_x = [s.name for s in self.model.inputs].index("x_i")
         w = 2 * np.pi * np.where(ok, f_hz, 1.0)
@@ -271,43 +263,31 @@ class BatchEvaluator:
             if signal not in out_names:
                 continue
             o = out_names.index(signal)
-            g = np.abs(modal.response(b[:, :, i_x], c[:, o, :], d[:, o, i_x], w)) * amplitude
+            bo, co, do = b[:, :, i_x], c[:, o, :], d[:, o, i_x]
+            g = np.abs(modal.response(modal.residues(bo, co), bo, co, do, w)) * amplitude
             if signal == "Q_L":
-                g = g * L_PER_MIN
+                g = g * M3_PER_S_TO_L_PER_MIN
             result[f"sine.{key}"] = np.where(ok, g, np.nan)
         return result
 
+    @one_blas_thread
     def phase_margin(self, values: np.ndarray, *, chunk: int = 4096) -> np.ndarray:
         """``phase_margin_deg`` of every row of ``values`` alone, without the other metrics.
 
         The numbers of :meth:`evaluate`: the smallest phase margin over the gain crossovers of
-        the loop broken at the valve [deg]; nan for unstable rows (the stability test of
-        :mod:`.metrics`). The sweep's fast engine falls back to it when its closed loop is not
-        the valve loop closed.
+        the loop broken at the valve [deg]; nan for unstable rows (:mod:`.stability`). The
+        sweep's fast engine falls back to it when its closed loop is not the valve loop closed.
         """
-        from swashlab.design.analysis import metrics
-
         values = np.atleast_2d(np.asarray(values, dtype=float))
         parts = []
         for i in range(0, values.shape[0], chunk):
             p = self.parameter_matrix(values[i : i + chunk])
             a, *_ = self._matrices(self.model, p)
-            modal = _Modal(a)
-            lam = modal.lam
-            stable = lam.real.max(axis=1) < -metrics.STABILITY_RTOL * np.abs(lam).max(axis=1)
-            parts.append(self._phase_margin(p, modal, stable))
+            modal = ModalStack(a)
+            parts.append(self._phase_margin(p, modal, modal.stable))
         return np.concatenate(parts)
 
-    @staticmethod
-    def _phase_from_dc(modal, b, c, d, dc, f_hz) -> np.ndarray:
-        """Phase at f_hz re the DC sign [deg], continuous from DC (unwrapped on a log grid)."""
-        n = b.shape[0]
-        grid = np.tile(2 * np.pi * np.logspace(-3, math.log10(f_hz), 80), (n, 1))
-        sign = np.where(np.isfinite(dc) & (dc != 0), np.sign(dc), 1.0)  # nan rows are masked
-        g = modal.response(b, c, d, grid) * sign[:, None]
-        return np.degrees(np.unwrap(np.angle(g), axis=1)[:, -1])
-
-    def _phase_margin(self, p: np.ndarray, closed: _Modal, stable: np.ndarray) -> np.ndarray:
+    def _phase_margin(self, p: np.ndarray, closed: ModalStack, stable: np.ndarray) -> np.ndarray:
         """Smallest phase margin over the gain crossovers of L = −x_v_cmd/x_v_break [deg].
 
         Closing the break gives the closed loop A (no feedthrough from x_v_break to x_v_cmd),
@@ -317,8 +297,6 @@ class BatchEvaluator:
         miss a pair of crossovers. Samples the certified path cannot settle are computed
         exactly with :func:`swashlab.design.analysis.metrics.loop_margins`.
         """
-        from swashlab.design.analysis import metrics
-
         a_b, b_b, c_b, d_b = self._matrices(self.broken, p)
         o = [s.name for s in self.broken.outputs].index("x_v_cmd")
         i = [s.name for s in self.broken.inputs].index("x_v_break")
@@ -331,13 +309,11 @@ class BatchEvaluator:
             rtol=1e-12,
             atol=1e-12 * np.abs(a_b).max(),
         )
-        fast = (~closed.direct if identity else np.zeros(n, dtype=bool)) & stable
+        fast = (closed.modal_ok if identity else np.zeros(n, dtype=bool)) & stable
         exact = list(np.flatnonzero(~fast & stable))  # unstable samples have no margin: nan
         if fast.any():
             idx = np.flatnonzero(fast)
-            r = np.einsum("ij,ijk->ik", c_cmd[idx], closed.v[idx]) * np.einsum(
-                "ijk,ik->ij", closed.w[idx], b_brk[idx]
-            )
+            r = closed.residues(b_brk, c_cmd, idx)
             value, failed = phase_margins_from_t(closed.lam[idx], r, np.zeros(idx.size))
             margins[idx] = value
             exact += list(idx[failed])

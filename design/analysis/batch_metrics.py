@@ -1,97 +1,9 @@
 """Batched −3 dB bandwidth and resonant peak of many SISO continuous-time state-space systems.
 
 :func:`batch_frequency_metrics` takes stacks ``A (N, n, n)``, ``B``, ``C``, ``D`` and returns,
-for every sample, the DC gain, the (first and upper) −3 dB bandwidth and the resonant peak, at
-well under 100 µs per sample for n = 7, without a dense frequency grid.
-
-Definitions (frequencies in Hz, levels relative to ``|G(0)|``)
--------------------------------------------------------------
-* DC gain ``G(0) = D − C A⁻¹ B`` (signed). All levels use ``|G(0)|``, so a negative DC gain
-  (swashlab's ``x_p/x_i = −1.5``) is handled; python-control's ``bandwidth`` compares against
-  the signed gain and returns ``inf`` there.
-* Bandwidth (MATLAB ``bandwidth``): the first ω > 0 with ``|G(jω)| = |G(0)|·10^(drop_db/20)``.
-  ``inf`` when ``|G|`` never drops to that line.
-* Upper bandwidth: the highest ω above which ``|G|`` stays below the line; differs from the
-  bandwidth when a resonance rises back above it. ``inf`` when ``|D| ≥`` the line (``|G|``
-  tends to ``|D|`` and never stays below it) or when there is no crossing at all.
-* Resonant peak: the largest local maximum of ``|G(jω)|`` over 0 < ω ≤ 3·max|λ_k| (no
-  resonance of the system's own poles lies higher: a mode's magnitude peak is at
-  ω_n·sqrt(1 − 2ζ²) ≤ ω_n), in dB relative to ``|G(0)|``; it is negative when the largest local
-  maximum is lower than the DC gain. Without a local maximum: ``peak_db = 0``,
-  ``peak_hz = nan``, ``has_peak = False``. A "maximum" that rises less than 1e-10 relative
-  (4e-10 dB) above its surroundings, e.g. rounding noise on a maximally flat Butterworth
-  response, is not a peak.
-* Stable means ``max Re λ < −1e-8·max|λ|`` (the tolerance of
-  :data:`swashlab.design.analysis.metrics.STABILITY_RTOL`: a computed integrator is ``±O(ε·ρ(A))``).
-  Unstable or marginal samples: ``stable = False``, bandwidths and peak ``nan``,
-  ``has_peak = False``; ``dc_gain`` keeps its algebraic value. A stable sample with
-  ``G(0) = 0`` (to rounding) has ``nan`` bandwidths and ``peak_db``; its peak is still located
-  (``peak_hz``, ``has_peak``).
-
-Algorithm
----------
-1. Batched ``np.linalg.eig`` of the stack, ``V⁻¹`` by batched inverse, residues
-   ``r_k = (C v_k)(w_k B)``: ``G(s) = D + Σ r_k/(s − λ_k)``. The eigenvector condition number
-   ``κ = ‖V‖_F‖V⁻¹‖_F / n`` flags defective or nearly repeated eigenvalues: with κ > 1e6 the
-   modal sums could lose more than ~1e-10, and those samples go to a robust path (below).
-2. ``|G(jω)|²`` as a function of ``x = ω²`` is again a sum of simple poles,
-   ``F(x) = D² + Σ c_k/(x − μ_k)`` with ``μ_k = −λ_k²`` and ``c_k = −2 λ_k r_k G(−λ_k)`` (from
-   the partial fractions of ``G(s)G(−s)``); conjugate pairs are merged, so a 7-state system
-   with three modes and a real pole has four terms. ``F``, ``F'``, ``F''`` are closed forms.
-3. ``F`` is sampled on a short per-sample grid (62 points for the 7-state servo): ``x = 0``,
-   16 log-spaced points over [0.1·min|λ|, 3·max|λ|], three far points on either side (down to
-   1e-5·min|λ|, up to 3000·max|λ|), and, for every mode with Re μ_k > 0 (ζ < 1/√2), 13 points
-   at ``Re μ_k + t·Im μ_k``, |t| ≤ 6 (in ω: about ω_p + t·σ, with ω_p = ω_n·sqrt(1 − 2ζ²) the
-   mode's own peak frequency and σ = ζω_n its half-width).
-4. Every grid interval is *certified* (see below) or bisected, all samples at once, until it is
-   (for the servo benchmark ≈3 % of the first grid's intervals fail, mostly next to the −3 dB
-   crossing, and need one to four bisection rounds).
-5. The first and last certified crossing brackets and every peak bracket are refined by
-   vectorised safeguarded Newton iterations (on ``log F − log L²`` in ``log x`` for crossings,
-   on ``F'`` with ``F''`` for peaks) to a relative step of 1e-13 in x, far below the 1e-9
-   asked for ω.
-
-Why no crossing or peak is missed
----------------------------------
-On an interval ``[a, b]`` of the real x axis let ``d_k`` be the distance from μ_k to the
-interval and ``S_m = Σ |c_k|/d_k^m``. Then ``|F^(p)(x)| ≤ p!·S_(p+1)`` on the interval, so ``F``,
-``F'`` and ``F''`` differ from their linear interpolants between the end points by at most
-``E_0 = h²S_3``, ``E_1 = 3h²S_4`` and ``E_2 = 12h²S_5`` (h = (b − a)/2), and
-``|F − D²| ≤ S_1``. Only the even sums are formed; the odd ones are bounded by Cauchy–Schwarz,
-``S_(2j+1) ≤ √(S_2j S_(2j+2))`` with ``S_0 = Σ|c_k|`` (S_1 is exact on the tail interval). These
-bounds are rigorous for the computed modal model (plus a rounding slack of 64 ε), and an
-interval is accepted only when
-
-* for crossings of the level ``L²``: the end values lie on the same side of ``L²`` by more
-  than ``E_0`` (or ``L²`` is outside ``D² ± S_1``) — no crossing inside — or ``F'`` keeps one
-  sign with ``min|F'| > E_1`` — ``F`` is strictly monotone, at most one crossing, and exactly
-  one when the end values straddle ``L²``;
-* for peaks: ``F`` is strictly monotone as above, or ``F''`` keeps one sign with
-  ``min|F''| > E_2`` (at most one extremum, a maximum exactly when ``F'`` goes from + to −),
-  or an upper bound ``min(max(F_a, F_b) + E_0, D² + S_1)`` is below the largest end value of
-  an interval already known to hold a maximum, or the whole variation bound is below
-  1e-10·F (a "peak" of less than 4e-10 dB prominence, not reported), or the interval lies
-  above the peak range. The tail [x_last, ∞) is certified by the ``D² ± S_1`` test alone.
-
-So the reported first crossing is the first crossing of the model, the upper bandwidth its
-last one, and the peak its largest local maximum in the peak range; no heuristic
-"dense-enough" argument is involved. Lightly damped modes (ζ down to 0.02 and below) are
-cheap because the grid already resolves each one at its half-width σ: the bounds scale with
-``(h/Im μ_k)²``. An interval that cannot be certified after 60 bisection rounds (a tangency of
-``|G|`` with the −3 dB line, or cancellation far beyond the poles when ``|D|`` is within
-rounding of the line) sends its sample to the robust path.
-
-The robust path (``fallback = True``) evaluates ``G`` and ``dG/dω`` by direct complex solves
-``(jωI − A)⁻¹B`` on a dense grid (4000 log points over [1e-3·min|λ|, 1e3·max|λ|] plus 65
-points across each pole's ±8σ)
-and refines with :func:`scipy.optimize.brentq`; it is slower (~10 ms/sample) and not
-certified, and is meant for the rare defective or near-defective sample.
-
-The certificates hold for the computed modal model; its distance from the true ``|G|²`` is the
-eigen-decomposition's error (backward error ~ε‖A‖ amplified by κ). Against direct complex
-solves the metrics agree to ~1e-11 relative on well-scaled realisations (tests: 1e-6 asserted);
-a badly scaled realisation (companion blocks with entries ω_n² ≈ 4e6 beside 1) gave 1e-9,
-where direct solves are not exact either. Scale the states (as :mod:`swashlab.models` does).
+for every sample, the DC gain, the (first and upper) −3 dB bandwidth and the resonant peak,
+certified against the modal model (no crossing or peak can be missed) without a dense grid.
+Definitions, algorithm and the proof: ``docs/batch-metrics.md``.
 """
 
 from __future__ import annotations
@@ -103,30 +15,35 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
-from swashlab.design.analysis.modal import pair_terms
+from swashlab.design.analysis.modal import (
+    ModalStack,
+    dc_gain,
+    interval_sums,
+    pair_terms,
+)
+from swashlab.design.analysis.threads import one_blas_thread
 
 __all__ = [
-    "KAPPA_MAX",
-    "STABILITY_RTOL",
+    "LEVEL_SQ_3DB",
     "FrequencyMetrics",
     "SystemFrequencyMetrics",
     "batch_frequency_metrics",
-    "batched_inverse",
     "certified_fast_path",
-    "dc_gain_direct",
+    "channel_metrics",
     "empty_channel_metrics",
     "frequency_metrics",
-    "frobenius_norms",
     "robust_sample",
 ]
 
+_F = NDArray[np.float64]
+_C = NDArray[np.complex128]
+_B = NDArray[np.bool_]
+_I = NDArray[np.intp]
 _TWO_PI = 2.0 * np.pi
 _EPS = np.finfo(float).eps
 _SLACK = 64.0 * _EPS
-STABILITY_RTOL = 1e-8
-"""Stable iff max Re λ < −rtol·max|λ| (as :mod:`swashlab.design.analysis.metrics`)."""
-KAPPA_MAX = 1e6
-"""Eigenvector condition number above which a sample takes the robust path."""
+LEVEL_SQ_3DB = 10.0 ** (-3.0 / 10.0)
+"""``(|G|/|G(0)|)²`` on the −3 dB bandwidth line."""
 _TINY_REL = 1e-10  # variation bound below which an interval cannot hide a peak that matters
 _PEAK_RANGE = 3.0  # peaks are searched for over 0 < ω <= _PEAK_RANGE * max|λ_k|
 _MAX_ROUNDS = 60  # bisection rounds before a sample goes to the robust path
@@ -201,17 +118,24 @@ class FrequencyMetrics:
 
 @dataclass(frozen=True)
 class SystemFrequencyMetrics:
-    """Frequency-domain metrics of one SISO system (fields as in :class:`FrequencyMetrics`)."""
+    """Frequency-domain metrics of one SISO system (one sample of :class:`FrequencyMetrics`)."""
 
     dc_gain: float
+    """Signed ``D − C A⁻¹ B``."""
     bandwidth_hz: float
+    """First −3 dB frequency [Hz]."""
     upper_bandwidth_hz: float
-    peak_db: float
-    peak_hz: float
+    """Highest −3 dB crossing [Hz]."""
     has_peak: bool
+    peak_db: float
+    """Largest local maximum re ``|G(0)|`` [dB] (0 without a peak)."""
+    peak_hz: float
+    """Its frequency [Hz]."""
     stable: bool
     max_real_pole: float
+    """[rad/s]"""
     fallback: bool
+    """Evaluated by the robust dense-grid path."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -229,6 +153,17 @@ def empty_channel_metrics(n: int) -> dict[str, np.ndarray]:
     return out
 
 
+def _empty_metrics(n: int) -> dict[str, np.ndarray]:
+    """Every field of :class:`FrequencyMetrics` for ``n`` samples before any is computed."""
+    return {
+        **empty_channel_metrics(n),
+        "stable": np.zeros(n, dtype=bool),
+        "max_real_pole": np.full(n, np.nan),
+        "fallback": np.zeros(n, dtype=bool),
+    }
+
+
+@one_blas_thread
 def batch_frequency_metrics(
     A: ArrayLike,
     B: ArrayLike,
@@ -258,7 +193,7 @@ def batch_frequency_metrics(
     Returns
     -------
     FrequencyMetrics
-        One entry per sample; see the module docstring for the definitions.
+        One entry per sample; definitions in docs/batch-metrics.md.
 
     Raises
     ------
@@ -283,12 +218,7 @@ def batch_frequency_metrics(
     level_sq = 10.0 ** (drop / 10.0)  # (|G|/|G(0)|)² on the bandwidth line
 
     N = A_.shape[0]
-    out = {
-        **empty_channel_metrics(N),
-        "stable": np.zeros(N, dtype=bool),
-        "max_real_pole": np.full(N, np.nan),
-        "fallback": np.zeros(N, dtype=bool),
-    }
+    out = _empty_metrics(N)
     for start in range(0, N, int(chunk)):
         sl = slice(start, min(N, start + int(chunk)))
         res = _chunk_metrics(A_[sl], B_[sl], C_[sl], D_[sl], level_sq)
@@ -298,12 +228,7 @@ def batch_frequency_metrics(
 
 
 def frequency_metrics(
-    A: ArrayLike,
-    B: ArrayLike,
-    C: ArrayLike,
-    D: ArrayLike | float = 0.0,
-    *,
-    drop_db: float = -3.0,
+    A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike | float = 0.0, *, drop_db: float = -3.0
 ) -> SystemFrequencyMetrics:
     """Bandwidth, upper bandwidth and resonant peak of one SISO state-space system.
 
@@ -343,7 +268,7 @@ def frequency_metrics(
 # --------------------------------------------------------------------------------------------
 
 
-def _as_real(name: str, value: ArrayLike) -> NDArray[np.float64]:
+def _as_real(name: str, value: ArrayLike) -> _F:
     arr = np.asarray(value)
     if arr.dtype == object or not (
         np.issubdtype(arr.dtype, np.floating)
@@ -357,9 +282,7 @@ def _as_real(name: str, value: ArrayLike) -> NDArray[np.float64]:
     return arr
 
 
-def _validate(
-    A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike
-) -> tuple[NDArray[np.float64], ...]:
+def _validate(A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike) -> tuple[_F, ...]:
     A_ = _as_real("A", A)
     if A_.ndim != 3 or A_.shape[1] != A_.shape[2] or A_.shape[1] < 1:
         raise ValueError(f"A must have shape (N, n, n) with n >= 1, got {A_.shape}")
@@ -387,88 +310,49 @@ def _validate(
 # --------------------------------------------------------------------------------------------
 
 
-def _chunk_metrics(
-    A: NDArray[np.float64],
-    B: NDArray[np.float64],
-    C: NDArray[np.float64],
-    D: NDArray[np.float64],
-    level_sq: float,
-) -> dict[str, NDArray]:
+def _chunk_metrics(A: _F, B: _F, C: _F, D: _F, level_sq: float) -> dict[str, NDArray]:
     """Metrics of one chunk: modal decomposition, certified fast path, robust path."""
-    N, n = B.shape
-    res: dict[str, NDArray] = {
-        "dc_gain": np.full(N, np.nan),
-        "bandwidth_hz": np.full(N, np.nan),
-        "upper_bandwidth_hz": np.full(N, np.nan),
-        "peak_db": np.full(N, np.nan),
-        "peak_hz": np.full(N, np.nan),
-        "has_peak": np.zeros(N, dtype=bool),
-        "stable": np.zeros(N, dtype=bool),
-        "max_real_pole": np.full(N, np.nan),
-        "fallback": np.zeros(N, dtype=bool),
-    }
-    if N == 0:
+    res = _empty_metrics(B.shape[0])
+    if B.shape[0] == 0:
         return res
-    lam, V = np.linalg.eig(A)
-    max_re = lam.real.max(axis=1)
-    stable = max_re < -STABILITY_RTOL * np.abs(lam).max(axis=1)
-    res["max_real_pole"] = max_re
-    res["stable"] = stable
+    modal = ModalStack(A)
+    res["max_real_pole"] = modal.max_real_pole
+    res["stable"] = modal.stable
+    channel, robust = channel_metrics(modal, B, C, D, level_sq)
+    res.update(channel)
+    res["fallback"][robust] = True
+    return res
 
-    Vinv, good = batched_inverse(V)
-    kappa = np.full(N, np.inf)
-    kappa[good] = frobenius_norms(V[good]) * frobenius_norms(Vinv[good]) / n
-    modal_ok = good & (kappa <= KAPPA_MAX)
 
-    # unstable samples: algebraic DC gain only
-    for i in np.flatnonzero(~stable):
-        res["dc_gain"][i] = dc_gain_direct(A[i], B[i], C[i], D[i])
+def channel_metrics(
+    modal: ModalStack, b: _F, c: _F, d: _F, level_sq: float = LEVEL_SQ_3DB, r: _C | None = None
+) -> tuple[dict[str, NDArray], _I]:
+    """The channel metrics of one output of the decomposed stack ``modal`` and the robust rows.
 
-    fast = np.flatnonzero(stable & modal_ok)
-    robust = list(np.flatnonzero(stable & ~modal_ok))
+    ``b``, ``c`` (N, n) and ``d`` (N,) are the channel's input, output and feedthrough; ``r``
+    its residues (N, n) when the caller already has them. Stable, well-conditioned samples take
+    :func:`certified_fast_path`; the others and those it cannot certify, :func:`robust_sample`
+    (their indices are returned); unstable samples keep only the algebraic DC gain.
+    """
+    N = b.shape[0]
+    res = empty_channel_metrics(N)
+    stable = modal.stable
+    unstable = np.flatnonzero(~stable)
+    if unstable.size:
+        res["dc_gain"][unstable] = dc_gain(modal.a[unstable], b[unstable], c[unstable], d[unstable])
+    fast = np.flatnonzero(stable & modal.modal_ok)
+    robust = list(np.flatnonzero(stable & ~modal.modal_ok))
     if fast.size:
-        r = np.einsum("ki,kij->kj", C[fast], V[fast]) * np.einsum("kij,kj->ki", Vinv[fast], B[fast])
-        fres, failed = certified_fast_path(lam[fast], r, D[fast], level_sq)
+        sel = slice(None) if fast.size == N else fast
+        r_fast = modal.residues(b, c, fast) if r is None else r[sel]
+        fres, failed = certified_fast_path(modal.lam[sel], r_fast, d[sel], level_sq)
         for key, val in fres.items():
             res[key][fast] = val
         robust.extend(fast[failed].tolist())
     for i in robust:
-        one = robust_sample(A[i], B[i], C[i], float(D[i]), level_sq)
-        for key, val in one.items():
+        for key, val in robust_sample(modal.a[i], b[i], c[i], float(d[i]), level_sq).items():
             res[key][i] = val
-        res["fallback"][i] = True
-    return res
-
-
-def frobenius_norms(M: NDArray[np.complex128]) -> NDArray[np.float64]:
-    """Frobenius norm of each complex matrix of a stack."""
-    flat = M.reshape(M.shape[0], -1).view(np.float64)
-    return np.sqrt(np.einsum("ki,ki->k", flat, flat))
-
-
-def batched_inverse(V: NDArray[np.complex128]) -> tuple[NDArray[np.complex128], NDArray]:
-    """Inverse of each matrix of a stack; ``good`` is False where a matrix is singular."""
-    good = np.ones(V.shape[0], dtype=bool)
-    try:
-        return np.linalg.inv(V), good
-    except np.linalg.LinAlgError:
-        Vinv = np.zeros_like(V)
-        for i in range(V.shape[0]):
-            try:
-                Vinv[i] = np.linalg.inv(V[i])
-            except np.linalg.LinAlgError:
-                good[i] = False
-        return Vinv, good
-
-
-def dc_gain_direct(
-    A: NDArray[np.float64], B: NDArray[np.float64], C: NDArray[np.float64], D: float
-) -> float:
-    """``D − C A⁻¹ B`` by a direct solve (``nan`` when A is singular)."""
-    try:
-        return float(D - C @ np.linalg.solve(A, B))
-    except np.linalg.LinAlgError:
-        return float("nan")
+    return res, np.array(robust, dtype=np.intp)
 
 
 # --------------------------------------------------------------------------------------------
@@ -480,21 +364,16 @@ def dc_gain_direct(
 class _Model:
     """``F(x) = |G(j√x)|² = d2 + Re Σ c_k/(x − μ_k)`` for K samples (padded terms: c = 0)."""
 
-    mu: NDArray[np.complex128]  # (K, m)
-    c: NDArray[np.complex128]  # (K, m)
-    absc: NDArray[np.float64]  # (K, m)
-    d2: NDArray[np.float64]  # (K,)
+    mu: _C  # (K, m)
+    c: _C  # (K, m)
+    absc: _F  # (K, m)
+    d2: _F  # (K,)
 
-    def take(self, idx: NDArray[np.intp]) -> _Model:
+    def take(self, idx: _I) -> _Model:
         return _Model(self.mu[idx], self.c[idx], self.absc[idx], self.d2[idx])
 
 
-def certified_fast_path(
-    lam: NDArray[np.complex128],
-    r: NDArray[np.complex128],
-    D: NDArray[np.float64],
-    level_sq: float,
-) -> tuple[dict[str, NDArray], NDArray[np.bool_]]:
+def certified_fast_path(lam: _C, r: _C, D: _F, level_sq: float) -> tuple[dict[str, NDArray], _B]:
     """Certified metrics from poles ``lam (K, n)`` and residues ``r (K, n)``.
 
     The modal fast path of :func:`batch_frequency_metrics` for stable samples whose
@@ -597,11 +476,7 @@ def certified_fast_path(
 
 
 def _blocked(
-    func: Callable[..., tuple[NDArray, ...]],
-    x: NDArray[np.float64],
-    mu: NDArray[np.complex128],
-    c: NDArray[np.complex128],
-    d2: NDArray[np.float64],
+    func: Callable[..., tuple[NDArray, ...]], x: _F, mu: _C, c: _C, d2: _F
 ) -> tuple[NDArray, ...]:
     """Apply ``func(x, mu, c, d2)`` to blocks of samples (keeps temporaries in cache)."""
     K = x.shape[0]
@@ -617,12 +492,7 @@ def _blocked(
     return outs
 
 
-def _eval_points(
-    x: NDArray[np.float64],
-    mu: NDArray[np.complex128],
-    c: NDArray[np.complex128],
-    d2: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+def _eval_points(x: _F, mu: _C, c: _C, d2: _F) -> tuple[_F, _F, _F]:
     """``F``, ``dF/dx`` and ``d²F/dx²`` at ``x (K, M)`` for models ``mu, c (K, m)``.
 
     With ``x − μ_k = u − jq`` and ``c_k = α + jβ``: ``1/(x − μ_k) = (u + jq)/(u² + q²)``, and
@@ -655,15 +525,15 @@ def _eval_points(
 class _Intervals:
     """A flat list of intervals ``[a, b]`` of sample ``s`` with F, F', F'' at both ends."""
 
-    s: NDArray[np.intp]
-    a: NDArray[np.float64]
-    b: NDArray[np.float64]
-    Fa: NDArray[np.float64]
-    F1a: NDArray[np.float64]
-    F2a: NDArray[np.float64]
-    Fb: NDArray[np.float64]
-    F1b: NDArray[np.float64]
-    F2b: NDArray[np.float64]
+    s: _I
+    a: _F
+    b: _F
+    Fa: _F
+    F1a: _F
+    F2a: _F
+    Fb: _F
+    F1b: _F
+    F2b: _F
 
     def select(self, idx: NDArray) -> _Intervals:
         return _Intervals(
@@ -692,12 +562,8 @@ class _Intervals:
 
 
 def _certify_all(
-    grid: tuple[NDArray[np.float64], ...],
-    model: _Model,
-    L2: NDArray[np.float64],
-    zero_dc: NDArray[np.bool_],
-    x_peak_max: NDArray[np.float64],
-) -> tuple[_Intervals, _Intervals, NDArray[np.bool_]]:
+    grid: tuple[_F, ...], model: _Model, L2: _F, zero_dc: _B, x_peak_max: _F
+) -> tuple[_Intervals, _Intervals, _B]:
     """Certify every interval, bisecting those that fail; return crossing and peak brackets.
 
     ``grid`` holds ``(a, b, F_a, F'_a, F''_a, F_b, F'_b, F''_b)``, each of shape (K, M). Returns
@@ -716,20 +582,14 @@ def _certify_all(
     for i0 in range(0, K, _EVAL_BLOCK):
         sl = slice(i0, min(K, i0 + _EVAL_BLOCK))
         cross_ok, peak_ok, is_cross[sl], has_max, upper[sl], fmax = _certify(
-            *(g[sl] for g in grid),
-            model.mu[sl],
-            model.absc[sl],
-            model.d2[sl, None],
-            L2[sl, None],
-            zero_dc[sl, None],
-            x_peak_max[sl, None],
+            tuple(g[sl] for g in grid), model, sl, L2, zero_dc, x_peak_max
         )
         p_lo[sl] = np.max(np.where(has_max, fmax, -np.inf), axis=1)
         low = upper[sl] <= p_lo[sl, None]
         ok[sl] = cross_ok & (peak_ok | low)
         is_peak[sl] = has_max & ~low
 
-    def flat(mask: NDArray[np.bool_]) -> tuple[_Intervals, NDArray[np.float64]]:
+    def flat(mask: _B) -> tuple[_Intervals, _F]:
         idx = np.flatnonzero(mask)
         return _Intervals(idx // M, *(g.ravel()[idx] for g in grid)), upper.ravel()[idx]
 
@@ -765,17 +625,9 @@ def _certify_all(
         )
         s = iv.s
         col = (iv.a, iv.b, iv.Fa, iv.F1a, iv.F2a, iv.Fb, iv.F1b, iv.F2b)
+        ends = tuple(v[:, None] for v in col)
         cross_ok, peak_ok, cross_i, has_max, up_i, fmax = (
-            v[:, 0]
-            for v in _certify(
-                *(v[:, None] for v in col),
-                model.mu[s],
-                model.absc[s],
-                model.d2[s, None],
-                L2[s, None],
-                zero_dc[s, None],
-                x_peak_max[s, None],
-            )
+            v[:, 0] for v in _certify(ends, model, s, L2, zero_dc, x_peak_max)
         )
         np.maximum.at(p_lo, s[has_max], fmax[has_max])
         low = up_i <= p_lo[s]
@@ -794,56 +646,23 @@ def _certify_all(
 
 
 def _certify(
-    a: NDArray[np.float64],
-    b: NDArray[np.float64],
-    Fa: NDArray[np.float64],
-    F1a: NDArray[np.float64],
-    F2a: NDArray[np.float64],
-    Fb: NDArray[np.float64],
-    F1b: NDArray[np.float64],
-    F2b: NDArray[np.float64],
-    mu: NDArray[np.complex128],
-    absc: NDArray[np.float64],
-    d2: NDArray[np.float64],
-    L2: NDArray[np.float64],
-    zero_dc: NDArray[np.bool_],
-    x_peak_max: NDArray[np.float64],
+    ends: tuple[_F, ...], model: _Model, rows: slice | _I, L2: _F, zero_dc: _B, x_peak_max: _F
 ) -> tuple[NDArray, ...]:
-    """Certificates of intervals ``[a, b]`` (K, M) of K samples (see the module docstring).
+    """Certificates of intervals ``[a, b]`` (K, M) of the samples ``rows`` (docs/batch-metrics.md).
 
-    ``mu, absc`` are (K, m); ``d2, L2, zero_dc, x_peak_max`` are (K, 1). Returns, per
+    ``ends`` is ``(a, b, F_a, F'_a, F''_a, F_b, F'_b, F''_b)``; ``L2, zero_dc, x_peak_max`` are
+    per sample of the whole stack, like ``model``. Returns, per
     interval: ``cross_ok`` (no crossing, or exactly as many as the end signs say),
     ``peak_ok`` (no maximum, or at most one; the value test against the best maximum is left
     to the caller), ``is_cross`` (a crossing bracket), ``has_max`` (``F'`` goes from + to −
     and the interval is not flat to 1e-10), ``upper`` (an upper bound of ``F`` on it) and
     ``fmax`` (the larger end value).
     """
-    # even powers only (no square roots per term); the odd ones follow from Cauchy–Schwarz,
-    # S_(2j+1) = Σ (|c|^½/d^j)(|c|^½/d^(j+1)) <= √(S_2j S_(2j+2)), with S_0 = Σ|c_k|
-    S2 = np.zeros_like(a)
-    S4 = np.zeros_like(a)
-    S6 = np.zeros_like(a)
-    mur, mui = mu.real, mu.imag
-    for k in range(mu.shape[1]):
-        p = mur[:, k : k + 1]
-        dx = np.maximum(np.maximum(a - p, p - b), 0.0)  # distance to the segment, along x
-        dx *= dx
-        dx += mui[:, k : k + 1] ** 2
-        inv_d2 = np.reciprocal(dx, out=dx)  # 1/d_k²
-        t = absc[:, k : k + 1] * inv_d2
-        S2 += t
-        t *= inv_d2
-        S4 += t
-        t *= inv_d2
-        S6 += t
-    S1 = np.sqrt(absc.sum(axis=1, keepdims=True) * S2)
-    S3 = np.sqrt(S2 * S4)
-    S5 = np.sqrt(S4 * S6)
+    a, b, Fa, F1a, F2a, Fb, F1b, F2b = ends
+    mu, absc = model.mu[rows], model.absc[rows]
+    d2, L2, zero_dc, x_peak_max = (v[rows, None] for v in (model.d2, L2, zero_dc, x_peak_max))
+    S1, S2, S3, S4, S5, _ = interval_sums(a, b, mu, absc, highest=6, exact_tail=True)
     finite = np.isfinite(b)
-    if not finite.all():  # exact S_1 on the tails [x, ∞), whose range test |F − D²| <= S_1 counts
-        rows, cols = np.nonzero(~finite)
-        gap = np.maximum(a[rows, cols][:, None] - mur[rows], 0.0)
-        S1[rows, cols] = np.sum(absc[rows] / np.sqrt(gap * gap + mui[rows] ** 2), axis=1)
     with np.errstate(invalid="ignore"):
         h2 = np.where(finite, 0.25 * (b - a) ** 2, 0.0)
     slack0 = _SLACK * (d2 + S1)
@@ -870,7 +689,7 @@ def _certify(
     return cross_ok, peak_ok, is_cross, has_max, upper, fmax
 
 
-def _first_last(cross: _Intervals) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+def _first_last(cross: _Intervals) -> tuple[_I, _I]:
     """Indices of the lowest and highest crossing bracket of each sample that has one."""
     o1 = np.lexsort((cross.a, cross.s))
     s1 = cross.s[o1]
@@ -883,9 +702,7 @@ def _first_last(cross: _Intervals) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     return first, last
 
 
-def _refine_crossings(
-    br: _Intervals, model: _Model, L2: NDArray[np.float64]
-) -> NDArray[np.float64]:
+def _refine_crossings(br: _Intervals, model: _Model, L2: _F) -> _F:
     """Roots of ``F(x) = L2`` in monotone brackets: Newton on ``log F`` in ``log x``."""
     lo = br.a.copy()
     hi = br.b.copy()
@@ -900,14 +717,8 @@ def _refine_crossings(
             np.nan,
         )
     x = np.where(np.isnan(x), _bisect_point(lo, hi), x)
-    active = np.ones(lo.size, dtype=bool)
-    for _ in range(_NEWTON_ITERS):
-        idx = np.flatnonzero(active)
-        if idx.size == 0:
-            break
-        xi = x[idx]
-        F, F1, _ = _eval_points(xi[:, None], model.mu[idx], model.c[idx], model.d2[idx])
-        F, F1 = F[:, 0], F1[:, 0]
+
+    def update(idx: _I, xi: NDArray, F: NDArray, F1: NDArray, _: NDArray) -> tuple:
         g = F - L2[idx]
         same = np.sign(g) == np.sign(flo[idx])
         lo[idx] = np.where(same, xi, lo[idx])
@@ -917,12 +728,13 @@ def _refine_crossings(
             step = -(np.log(F) - logL2[idx]) * F / (xi * F1)  # Newton step in log x
             xn = xi * np.exp(step)
         inside = np.isfinite(xn) & (F > 0.0) & (xn > lo[idx]) & (xn < hi[idx])
-        conv = (np.abs(xn - xi) <= _NEWTON_RTOL * xi) | (g == 0.0)
-        _take_step(x, active, idx, xi, xn, inside, conv, lo, hi)
+        return xn, inside, (np.abs(xn - xi) <= _NEWTON_RTOL * xi) | (g == 0.0)
+
+    _newton(x, lo, hi, np.ones(lo.size, dtype=bool), model, update)
     return x
 
 
-def _refine_peaks(br: _Intervals, model: _Model) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _refine_peaks(br: _Intervals, model: _Model) -> tuple[_F, _F]:
     """Maxima of ``F`` in brackets where ``F'`` goes from + to −: Newton on ``F'``."""
     lo = br.a.copy()
     hi = br.b.copy()
@@ -932,40 +744,51 @@ def _refine_peaks(br: _Intervals, model: _Model) -> tuple[NDArray[np.float64], N
         x = lo - f1lo * (hi - lo) / (f1hi - f1lo)  # secant start
     x = np.where(np.isfinite(x) & (x > lo) & (x < hi), x, _bisect_point(lo, hi))
     x = np.where(f1hi == 0.0, hi, x)
-    active = f1hi != 0.0
-    for _ in range(_NEWTON_ITERS):
-        idx = np.flatnonzero(active)
-        if idx.size == 0:
-            break
-        xi = x[idx]
-        _, F1, F2 = _eval_points(xi[:, None], model.mu[idx], model.c[idx], model.d2[idx])
-        F1, F2 = F1[:, 0], F2[:, 0]
+
+    def update(idx: _I, xi: NDArray, _: NDArray, F1: NDArray, F2: NDArray) -> tuple:
         pos = F1 > 0.0
         lo[idx] = np.where(pos, xi, lo[idx])
         hi[idx] = np.where(pos, hi[idx], xi)
         with np.errstate(divide="ignore", invalid="ignore"):
             xn = xi - F1 / F2
         inside = np.isfinite(xn) & (xn > lo[idx]) & (xn < hi[idx])
-        conv = (np.abs(xn - xi) <= _NEWTON_RTOL * xi) | (F1 == 0.0)
-        _take_step(x, active, idx, xi, xn, inside, conv, lo, hi)
+        return xn, inside, (np.abs(xn - xi) <= _NEWTON_RTOL * xi) | (F1 == 0.0)
+
+    _newton(x, lo, hi, f1hi != 0.0, model, update)
     F, _, _ = _eval_points(x[:, None], model.mu, model.c, model.d2)
     return x, F[:, 0]
 
 
-def _take_step(x, active, idx, xi, xn, inside, conv, lo, hi) -> None:
-    """One safeguarded Newton update of the rows ``idx`` in place: the Newton point ``xn`` where
-    it stays inside its bracket, else the bracket's middle (``xi`` once converged outside);
-    rows that converged or whose bracket closed to ``_NEWTON_RTOL`` leave ``active``."""
-    x[idx] = np.where(
-        conv,
-        np.where(inside, xn, xi),
-        np.where(inside, xn, _bisect_point(lo[idx], hi[idx])),
-    )
-    done = conv | ((hi[idx] - lo[idx]) <= _NEWTON_RTOL * hi[idx])
-    active[idx[done]] = False
+def _newton(
+    x: _F, lo: _F, hi: _F, active: _B, model: _Model, update: Callable[..., tuple[NDArray, _B, _B]]
+) -> None:
+    """Safeguarded Newton iterations on ``x`` in place, for the rows still ``active``.
+
+    ``update(idx, x_idx, F, F', F'')`` narrows the brackets ``lo, hi`` of the rows ``idx`` and
+    returns the Newton point, whether it lies inside its bracket and whether the row converged.
+    A row takes the Newton point where it stays inside, else the bracket's middle (its current
+    point once converged outside); rows that converged or whose bracket closed to
+    ``_NEWTON_RTOL`` leave ``active``.
+    """
+    for _ in range(_NEWTON_ITERS):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        xi = x[idx]
+        F, F1, F2 = (
+            v[:, 0] for v in _eval_points(xi[:, None], model.mu[idx], model.c[idx], model.d2[idx])
+        )
+        xn, inside, conv = update(idx, xi, F, F1, F2)
+        x[idx] = np.where(
+            conv,
+            np.where(inside, xn, xi),
+            np.where(inside, xn, _bisect_point(lo[idx], hi[idx])),
+        )
+        done = conv | ((hi[idx] - lo[idx]) <= _NEWTON_RTOL * hi[idx])
+        active[idx[done]] = False
 
 
-def _bisect_point(lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[np.float64]:
+def _bisect_point(lo: _F, hi: _F) -> _F:
     """Middle of ``[lo, hi]``: geometric when ``lo > 0``, else ``hi/16``; ``100 lo`` if hi = ∞."""
     with np.errstate(invalid="ignore", over="ignore"):
         return np.where(np.isinf(hi), 100.0 * lo, np.where(lo > 0.0, np.sqrt(lo * hi), hi / 16.0))
@@ -976,13 +799,8 @@ def _bisect_point(lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[n
 # --------------------------------------------------------------------------------------------
 
 
-def robust_sample(
-    A: NDArray[np.float64],
-    B: NDArray[np.float64],
-    C: NDArray[np.float64],
-    D: float,
-    level_sq: float,
-) -> dict[str, float | bool]:
+@one_blas_thread
+def robust_sample(A: _F, B: _F, C: _F, D: float, level_sq: float) -> dict[str, float | bool]:
     """Metrics of one stable sample by direct complex solves (dense grid + brentq)."""
     n = A.shape[0]
     lam = np.linalg.eigvals(A)
@@ -995,7 +813,7 @@ def robust_sample(
     F0 = dc * dc
     L2 = 0.0 if zero_dc else F0 * level_sq
 
-    def g_and_dg(w: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+    def g_and_dg(w: _F) -> tuple[NDArray, NDArray]:
         M = 1j * w[:, None, None] * eye - A
         y1 = np.linalg.solve(M, np.broadcast_to(B, (w.size, n))[:, :, None])
         y2 = np.linalg.solve(M, y1)
@@ -1069,7 +887,7 @@ def robust_sample(
     return out
 
 
-def _grid_root(f: Callable[[float], float], grid: NDArray[np.float64], i: int) -> float:
+def _grid_root(f: Callable[[float], float], grid: _F, i: int) -> float:
     """Root of ``f`` bracketed by ``grid[i], grid[i + 1]`` (widened if rounding disagrees)."""
     for k in range(4):
         lo, hi = grid[max(i - k, 0)], grid[min(i + 1 + k, grid.size - 1)]

@@ -2,8 +2,8 @@
 
 A *design* is a plant kind, a :class:`ControllerStructure`, the plant's parameters (the layshaft
 ratio K_ls among them) and the :class:`ControllerParameters`. :func:`evaluate` is the one-at-a-
-time reference path; :mod:`swashlab.design.analysis.batch` evaluates many samples at once and is tested
-against it.
+time reference path; :mod:`swashlab.design.analysis.batch` evaluates many samples at once and is
+tested against it.
 
 Physical usage (so designs stay buildable): for a pilot sine (default 1 cm at the rotor output's
 −3 dB frequency) and for a 1 cm pilot step, the peak spool opening, load flow (L/min; the pump
@@ -14,40 +14,31 @@ linear model. The hardware limits they are compared against are plant parameters
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import scipy.linalg as sla
 
 from swashlab.design.analysis import metrics
-from swashlab.design.loop.architecture import controlled_linear_model
-from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
-from swashlab.models import PlantParameters
+from swashlab.design.analysis.registry import REGISTRY
+from swashlab.design.analysis.threads import one_blas_thread
+from swashlab.design.loop.design import Design
+from swashlab.design.loop.strategies import Strategy
 from swashlab.models.linear import StateSpaceData
-from swashlab.models.plants import PlantKind
+from swashlab.models.plants import position_outputs
+from swashlab.models.units import M3_PER_S_TO_L_PER_MIN
 
-__all__ = ["ChannelMetrics", "Design", "Evaluation", "Usage", "evaluate", "usage_signals"]
+__all__ = [
+    "ChannelMetrics",
+    "Design",
+    "Evaluation",
+    "Usage",
+    "evaluate",
+    "evaluate_strategies",
+    "usage_signals",
+]
 
-L_PER_MIN = 6e4  # (L/min) per (m³/s)
-USAGE_SIGNALS = ("x_v", "Q_L", "x_p", "x_SCA", "x_fbact")
-
-
-@dataclass(frozen=True)
-class Design:
-    """What is evaluated: plant kind and parameters, control structure and values."""
-
-    kind: PlantKind
-    params: PlantParameters
-    structure: ControllerStructure = field(default_factory=ControllerStructure)
-    controller: ControllerParameters = field(default_factory=ControllerParameters.default)
-
-    def state_space(self, *, break_at_valve: bool = False) -> StateSpaceData:
-        model = controlled_linear_model(self.kind, self.structure, break_at_valve=break_at_valve)
-        return model.numeric(self.params, self.controller.vector())
-
-    @property
-    def rotor_output(self) -> str:
-        return "x_p" if self.kind == "1mass" else "x_R"
+USAGE_SIGNALS = REGISTRY.usage_signals
 
 
 @dataclass(frozen=True)
@@ -79,7 +70,7 @@ class Usage:
 
     @property
     def peak_flow_l_per_min(self) -> float:
-        return self.peaks.get("Q_L", math.nan) * L_PER_MIN
+        return self.peaks.get("Q_L", math.nan) * M3_PER_S_TO_L_PER_MIN
 
 
 @dataclass(frozen=True)
@@ -189,6 +180,7 @@ def step_usage(ss: StateSpaceData, amplitude_m: float, *, samples: int = 4000) -
     return Usage("step", amplitude_m, 0.0, {k: float(v) for k, v in zip(names, peak, strict=True)})
 
 
+@one_blas_thread
 def evaluate(
     design: Design,
     *,
@@ -207,7 +199,7 @@ def evaluate(
     max_real = float(np.max(pole_data.values.real))
     if not stable:
         return Evaluation(False, max_real, {}, None, pole_data, None, None)
-    outputs = ["x_p"] if design.kind == "1mass" else ["x_p", "x_R"]
+    outputs = position_outputs(design.kind)
     channels = {o: _channel(ss, o, phase_frequency_hz) for o in outputs}
     broken = design.state_space(break_at_valve=True)
     a, b, c, d = broken.channel("x_v_cmd", "x_v_break")
@@ -218,3 +210,8 @@ def evaluate(
     sine = sine_usage(ss, usage_amplitude_m, f_usage) if math.isfinite(f_usage) else None
     step = step_usage(ss, usage_amplitude_m)
     return Evaluation(True, max_real, channels, margins, pole_data, sine, step)
+
+
+def evaluate_strategies(items: list[Strategy]) -> list[tuple[Strategy, Evaluation]]:
+    """Each thesis strategy beside its evaluation, in the order given."""
+    return [(s, evaluate(s.design)) for s in items]

@@ -1,49 +1,10 @@
 """Frequency- and time-domain metrics of one continuous-time SISO state-space system.
 
-The system is given by plain numpy arrays ``A`` (n×n), ``B`` ((n,) or (n, 1)), ``C`` ((n,) or
-(1, n)) and a scalar ``D``; its transfer function is ``G(s) = C (sI - A)^{-1} B + D``.  Every
-function is pure (no state, no caching between calls) and cheap enough to be called ~1e4 times by
-a design optimiser: for a well-scaled 7-state system ≈0.5 ms per bandwidth, ≈0.7 ms per resonant
-peak, ≈1.2 ms for the loop margins, a few ms for the step metrics (single-threaded BLAS;
-``OPENBLAS_NUM_THREADS=1`` is faster for these tiny matrices).
-
-Conventions
------------
-* All frequencies that are *returned* are in **Hz**; internally everything is computed in rad/s
-  (``ω = 2πf``).  Arguments named ``frequency_hz`` are in Hz.
-* The DC gain may be **negative** (the plant's convention gives ``x_p/x_i = -1.5``).  Magnitude
-  metrics use ``|G(0)|``; phase metrics are measured relative to the sign of the DC gain.
-* A design optimiser reports an unstable design as ``stable: false``; so closed-loop metrics of an
-  unstable system (bandwidths, resonant peak, step metrics) return ``nan`` instead of raising.
-  The frequency-domain metrics take ``require_stable=False`` to evaluate the (then non-physical)
-  frequency response anyway.  :func:`loop_margins` and :func:`phase_deg` never require stability:
-  a loop transfer function may be unstable or contain integrators.
-* Invalid input (wrong shapes, complex or non-finite entries) raises :class:`ValueError`.
-
-Numerical method (frequency domain)
------------------------------------
-``G(jω)`` is evaluated exactly from the state space: through the modal (partial-fraction) form
-``D + Σ r_i/(jω - λ_i)`` when the eigenvector matrix is well conditioned (cond ≤ 1e4), else by
-back substitution in the complex Schur form ``A = Z T Z^H`` (backward stable, also for defective
-A).  No transfer-function polynomial is ever formed (polynomial
-coefficients of a system spanning 0.5–2000 rad/s are badly conditioned).
-
-Roots in ω (−3 dB crossings, crossovers, stationary points of ``|G|``) are bracketed on a
-frequency grid that adapts to the system and then refined by :func:`scipy.optimize.brentq` to
-≈1e-13 relative.  The grid is the union of
-
-* a log grid (20 points per decade) from 1e-4× the slowest to 1e4× the fastest pole or zero;
-* around every pole and transmission zero ``λ = -a ± jb``: ``|λ|`` and ``b + k·a`` for
-  ``k ∈ {0, ±1/4, ±1/2, ±1, ±2, ±4}`` — so a lightly damped mode of half-power width ``2a`` is
-  always sampled across its width;
-* exact algebraic candidates: for a level crossing ``|G(jω)| = γ`` the imaginary-axis
-  eigenvalues of the Hamiltonian matrix of ``G~(s)G(s) - γ²`` (the Boyd–Balakrishnan /
-  Bruinsma–Steinbuch construction of H∞-norm algorithms, which finds *all* crossings), for a
-  phase crossover the imaginary-axis zeros of ``L(s) - L(-s)``.
-
-For level crossings the top of the grid is a rigorous bound:
-``|G(jω) - D| ≤ ‖B‖‖C‖/(ω - ‖A‖)`` so no crossing of ``γ ≠ |D|`` exists above
-``‖A‖_F + ‖B‖‖C‖/| |D| - γ |``.
+The exact reference of every batched evaluator: ``A`` (n×n), ``B``, ``C`` and a scalar ``D``
+as numpy arrays, ``G(s) = C (sI − A)⁻¹ B + D``; pure functions, frequencies returned in Hz,
+unstable closed loops give ``nan``, invalid input a :class:`ValueError`. Conventions and the
+numerical method (modal or Schur evaluation, adaptive grid, Hamiltonian crossings):
+``docs/metrics.md``.
 """
 
 from __future__ import annotations
@@ -58,6 +19,10 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
+
+from swashlab.design.analysis import stability
+from swashlab.design.analysis.stability import STABILITY_RTOL
+from swashlab.design.analysis.threads import one_blas_thread
 
 __all__ = [
     "STABILITY_RTOL",
@@ -78,14 +43,7 @@ __all__ = [
     "upper_bandwidth_hz",
 ]
 
-STABILITY_RTOL = 1e-8
-"""Relative stability tolerance: stable iff ``max Re λ < -STABILITY_RTOL·max|λ|``.
-
-A pole at ``-1e-8·ρ(A)`` (ρ = spectral radius) is numerically indistinguishable from an
-integrator: a computed integrator eigenvalue is ``±O(eps·ρ)``, a Jordan pair ``±O(√eps·ρ)``."""
-
 _TWO_PI = 2.0 * math.pi
-_MODAL_COND_MAX = 1e4  # use the modal form when cond(V) ≤ this (error ≲ 1e4·eps relative)
 _GRID_PER_DECADE = 20
 _FEATURE_K = (-4.0, -2.0, -1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0, 2.0, 4.0)
 _FLAT_RTOL = 1e-10  # |G| variations below this are rounding noise, not extrema
@@ -131,42 +89,32 @@ class Peak:
 
 @dataclass(frozen=True)
 class LoopMargins:
-    """Classical stability margins of a loop transfer function ``L`` (negative feedback).
-
-    Attributes
-    ----------
-    gain_margin : float
-        ``1/|L(jω_pc)|`` at the phase crossover whose margin is closest to 1 in log scale (the
-        python-control convention); ``inf`` if there is no phase crossover.
-    gain_margin_db : float
-        ``20 log10(gain_margin)`` in dB.
-    phase_margin_deg : float
-        ``mod(∠L(jω_gc), 360°) - 180°`` in degrees, in [-180, 180), at the gain crossover with the
-        smallest ``|PM|``; ``inf`` if ``|L|`` never crosses 1.
-    phase_crossover_hz : float
-        The phase crossover (``∠L = -180°``) of ``gain_margin`` in Hz; nan if none.
-    gain_crossover_hz : float
-        The gain crossover (``|L| = 1``) of ``phase_margin_deg`` in Hz; nan if none.
-    stability_margin : float
-        ``inf_ω |1 + L(jω)|`` (the inverse of the sensitivity peak M_s), over ω ≥ 0 including the
-        limits ω → 0 and ω → ∞.
-    stability_margin_hz : float
-        Where ``stability_margin`` is attained, in Hz (0.0 or ``inf`` at the limits).
-    phase_crossovers_hz : tuple of float
-        All phase crossovers in Hz, ascending (DC included if ``L(0) < 0``).
-    gain_crossovers_hz : tuple of float
-        All gain crossovers in Hz, ascending.
-    """
+    """Classical stability margins of a loop transfer function ``L`` (negative feedback)."""
 
     gain_margin: float
+    """``1/|L(jω_pc)|`` at the phase crossover whose margin is closest to 1 in log scale (the
+    python-control convention); ``inf`` if there is no phase crossover.
+    """
     gain_margin_db: float
+    """``20 log10(gain_margin)`` in dB."""
     phase_margin_deg: float
+    """``mod(∠L(jω_gc), 360°) - 180°`` in degrees, in [-180, 180), at the gain crossover with the
+    smallest ``|PM|``; ``inf`` if ``|L|`` never crosses 1.
+    """
     phase_crossover_hz: float
+    """The phase crossover (``∠L = -180°``) of ``gain_margin`` in Hz; nan if none."""
     gain_crossover_hz: float
+    """The gain crossover (``|L| = 1``) of ``phase_margin_deg`` in Hz; nan if none."""
     stability_margin: float
+    """``inf_ω |1 + L(jω)|`` (the inverse of the sensitivity peak M_s), over ω ≥ 0 including the
+    limits ω → 0 and ω → ∞.
+    """
     stability_margin_hz: float
+    """Where ``stability_margin`` is attained, in Hz (0.0 or ``inf`` at the limits)."""
     phase_crossovers_hz: tuple[float, ...]
+    """All phase crossovers in Hz, ascending (DC included if ``L(0) < 0``)."""
     gain_crossovers_hz: tuple[float, ...]
+    """All gain crossovers in Hz, ascending."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -231,13 +179,14 @@ _R = TypeVar("_R")
 
 
 def _quiet(fn: Callable[_P, _R]) -> Callable[_P, _R]:
-    """Run ``fn`` with numpy floating-point warnings off (a fresh, thread-safe errstate per call).
+    """Run ``fn`` with numpy floating-point warnings off (a fresh, thread-safe errstate per call)
+    and BLAS on one thread (:func:`~swashlab.design.analysis.threads.one_blas_thread`).
 
     inf/nan from poles on the imaginary axis or 0/0 limits are handled explicitly."""
 
     @functools.wraps(fn)
     def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> _R:
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), one_blas_thread():
             return fn(*args, **kwargs)
 
     return wrapper
@@ -313,8 +262,8 @@ class _System:
             lam, v = np.linalg.eig(a)
             self.lam = lam.astype(complex)
             self.v = v.astype(complex)
-            self.cond_v = float(np.linalg.cond(v))
-            self.modal = bool(np.isfinite(self.cond_v) and self.cond_v <= _MODAL_COND_MAX)
+            self.cond_v = stability.condition_number(v)
+            self.modal = bool(np.isfinite(self.cond_v) and self.cond_v <= stability.EXACT_KAPPA_MAX)
             if self.modal:
                 self.res = (c @ v) * np.linalg.solve(v, b.astype(complex))
             else:  # complex Schur form A = Z T Z^H: back substitution, backward stable
@@ -328,9 +277,7 @@ class _System:
 
     # -- properties ------------------------------------------------------------------------
     def stable(self, rtol: float = STABILITY_RTOL) -> bool:
-        if self.n == 0:
-            return True
-        return bool(np.max(self.lam.real) < -rtol * self.rho)
+        return bool(stability.stable_poles(self.lam, rtol))
 
     @property
     def dc(self) -> float:
@@ -418,7 +365,7 @@ class _System:
 
     # -- grids -----------------------------------------------------------------------------
     def features(self) -> NDArray[np.float64]:
-        """Characteristic frequencies (rad/s) of the poles and zeros, see the module docstring."""
+        """Characteristic frequencies (rad/s) of the poles and zeros, see docs/metrics.md."""
         if self._features is None:
             self._features = self._compute_features()
         return self._features
@@ -670,7 +617,7 @@ def frequency_response(
 ) -> NDArray[np.complex128]:
     """Complex frequency response ``G(j2πf)`` for frequencies ``f`` in Hz (any shape).
 
-    Exact evaluation (modal or Schur form, see the module docstring).  At a pole on the
+    Exact evaluation (modal or Schur form, see docs/metrics.md).  At a pole on the
     imaginary axis the result is ``inf``/``nan``.
     """
     sys = _System(*_check_system(A, B, C, D))
@@ -691,7 +638,7 @@ def _crossings(sys: _System, level: float) -> tuple[list[float], list[int]]:
     """
     gap = abs(abs(sys.d) - level)
     if gap > 1e-12 * level:
-        w_top = sys.norm_a + sys.norm_bc / gap  # rigorous: no crossing above (module docstring)
+        w_top = sys.norm_a + sys.norm_bc / gap  # rigorous: no crossing above (docs/metrics.md)
     else:  # |D| == level: the bound is void; 1e6× the fastest dynamics (documented)
         w_top = 1e6 * max(sys.rho, float(np.max(np.abs(sys.zeros), initial=0.0)), 1.0)
     cand = sys.level_candidates(level)
@@ -802,11 +749,11 @@ def bandwidth_hz(
     -----
     The crossings of ``|G(jω)| = γ`` are the imaginary-axis eigenvalues of a 2n×2n Hamiltonian
     matrix (exact, finds all of them); these candidates are merged into the adaptive grid of the
-    module docstring, sign changes of ``|G|²/γ² - 1`` (exact state-space evaluation, the DC value
+    docs/metrics.md, sign changes of ``|G|²/γ² - 1`` (exact state-space evaluation, the DC value
     at ω = 0) are bracketed and refined with ``brentq``.  The polynomial alternative
     ``|N(jω)|² - γ²|D(jω)|²`` was rejected: forming the polynomials from a state space with poles
     from 0.5 to 2000 rad/s loses many digits.  Grid values within 1e-11 of the line carry no sign
-    (rounding), and the grid ends at the rigorous bound of the module docstring.
+    (rounding), and the grid ends at the rigorous bound of docs/metrics.md.
 
     A ``|D| = γ`` (no such bound) grid ends at 1e6× the fastest pole or zero.
 
@@ -826,7 +773,7 @@ def upper_bandwidth_hz(
     B: ArrayLike,
     C: ArrayLike,
     D: ArrayLike,
-    drop_db: float = -3.0,
+    drop_db: float = -3.0,  # dB re |G(0)|, negative
     *,
     require_stable: bool = True,
 ) -> float:
@@ -835,16 +782,8 @@ def upper_bandwidth_hz(
     The highest frequency at which ``|G(jω)|`` crosses ``|G(0)|·10^(drop/20)``: above it ``|G|``
     stays below the line for good.  This is the thesis's "frequency range above -3 dB" when a
     resonance peak crosses back above the line after a first drop; it equals
-    :func:`bandwidth_hz` when ``|G|`` crosses only once.
-
-    Parameters
-    ----------
-    A, B, C, D : array_like
-        The state space (see :func:`dc_gain`).
-    drop_db : float, optional
-        The drop in dB, strictly negative (default -3.0).
-    require_stable : bool, optional
-        If True (default) an unstable system returns nan.
+    :func:`bandwidth_hz` when ``|G|`` crosses only once. The parameters are those of
+    :func:`bandwidth_hz`.
 
     Returns
     -------
@@ -985,7 +924,7 @@ def resonant_peak(
     Raises
     ------
     ValueError
-        On invalid A, B, C, D.
+        On invalid A, B, C, D (wrong shapes, complex or non-finite entries).
 
     Notes
     -----
@@ -1278,20 +1217,16 @@ def is_stable(A: ArrayLike, rtol: float = STABILITY_RTOL) -> bool:
     A : array_like
         Square real matrix.
     rtol : float, optional
-        Relative tolerance (default :data:`STABILITY_RTOL` = 1e-8): poles within ``rtol`` times the
-        spectral radius of the imaginary axis count as unstable, so integrators (computed as
-        ``±eps``) and undamped modes are *not* stable.  ``A = 0`` and any n×n zero are unstable; a
-        0×0 ``A`` (pure gain) is stable.
+        Relative tolerance (default :data:`~.stability.STABILITY_RTOL` = 1e-8): poles within
+        ``rtol`` times the spectral radius of the imaginary axis count as unstable, so
+        integrators (computed as ``±eps``) and undamped modes are *not* stable.  ``A = 0`` and
+        any n×n zero are unstable; a 0×0 ``A`` (pure gain) is stable.
 
     Returns
     -------
     bool
     """
-    a = _check_a(A)
-    if a.shape[0] == 0:
-        return True
-    lam = np.linalg.eigvals(a)
-    return bool(np.max(lam.real) < -rtol * np.max(np.abs(lam)))
+    return stability.is_stable(_check_a(A), rtol)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1406,7 +1341,7 @@ def step_metrics(
     sigma = float(np.max(lam_v.real))
     tol_e = 0.1 * band * ayf
     rho: NDArray[np.float64] | None = None
-    if sys.cond_v < 1e10:
+    if sys.cond_v < stability.ENVELOPE_KAPPA_MAX:
         xt = np.linalg.solve(a, b)
         rho = np.abs((c @ v) * np.linalg.solve(v, xt.astype(complex)))
     if rho is not None and np.all(np.isfinite(rho)):

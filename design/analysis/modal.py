@@ -1,27 +1,184 @@
-"""Modal-form frequency responses and certified gain crossovers, shared by the batched engines.
+"""The one modal core: eigen-decomposition, residues, G(jω), phase from DC, certified bounds.
 
-:class:`~swashlab.design.analysis.batch.BatchEvaluator` and the sweep's fast engine
-(:class:`~swashlab.design.robustness.sweep.SweepEvaluator`) both evaluate G(jω) from a stack of
-eigen-decompositions and fall back to :func:`direct_response` for ill-conditioned samples, and
-both take the phase margin from the closed loop's poles and residues with
-:func:`phase_margins_from_t`. Kept here so neither engine reaches into the other's internals.
+Every batched evaluator (:mod:`.batch_metrics`, :class:`~.batch.BatchEvaluator`, the sweep's
+:class:`~swashlab.design.robustness.sweep.SweepEvaluator`) decomposes a stack of closed loops
+once with :class:`ModalStack` and evaluates ``G(jω) = d + Σ r_k/(jω − λ_k)`` from it, with the
+stability test and conditioning rule of :mod:`.stability`. The bounds of :func:`interval_sums`
+certify the −3 dB crossings and peaks of :mod:`.batch_metrics` and the gain crossovers of
+:func:`phase_margins_from_t`. The derivation is in ``docs/batch-metrics.md``.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numpy.typing import NDArray
 
-__all__ = ["direct_response", "pair_terms", "phase_margins_from_t"]
+from swashlab.design.analysis import stability
+
+_F = NDArray[np.float64]
+_C = NDArray[np.complex128]
+_B = NDArray[np.bool_]
+_I = NDArray[np.intp]
+
+__all__ = [
+    "ModalStack",
+    "batched_inverse",
+    "dc_gain",
+    "dc_gain_direct",
+    "direct_response",
+    "interval_sums",
+    "pair_terms",
+    "phase_from_dc",
+    "phase_margins_from_t",
+    "residues",
+]
 
 
-def direct_response(
-    a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, w: np.ndarray
-) -> np.ndarray:
+def batched_inverse(v: _C) -> tuple[_C, _B]:
+    """Inverse of each matrix of a stack; ``good`` is False where a matrix is singular."""
+    good = np.ones(v.shape[0], dtype=bool)
+    try:
+        return np.linalg.inv(v), good
+    except np.linalg.LinAlgError:
+        v_inv = np.zeros_like(v)
+        for i in range(v.shape[0]):
+            try:
+                v_inv[i] = np.linalg.inv(v[i])
+            except np.linalg.LinAlgError:
+                good[i] = False
+        return v_inv, good
+
+
+def residues(v: _C, v_inv: _C, b: _F, c: _F) -> _C:
+    """Residues ``r_k = (c v_k)(w_k b)`` of ``G(s) = d + Σ r_k/(s − λ_k)``.
+
+    ``v, v_inv`` (N, n, n), ``b`` (N, n); ``c`` (N, n) for one output (residues (N, n)) or
+    (N, m, n) for m outputs sharing the decomposition (residues (N, m, n), one stacked matmul).
+    """
+    if c.ndim == 2:
+        return np.einsum("ij,ijk->ik", c, v) * np.einsum("ijk,ik->ij", v_inv, b)
+    wb = (v_inv @ b[:, :, None])[:, :, 0]
+    return (c @ v) * wb[:, None, :]
+
+
+class ModalStack:
+    """Eigen-decomposition of a stack of state matrices ``a`` (N, n, n), with its verdicts.
+
+    Attributes: ``lam`` (N, n) poles [rad/s], ``v`` and ``v_inv`` the eigenvectors and their
+    inverse, ``max_real_pole`` [rad/s], ``stable`` (:func:`~.stability.stable_poles`),
+    ``modal_ok`` (certified metrics from the modal form: κ not certainly above
+    :data:`~.stability.MODAL_KAPPA_MAX`) and ``direct`` (single G(jω) values by direct solves:
+    κ not certainly below :data:`~.stability.RESPONSE_KAPPA_MAX`), from
+    :func:`~.stability.condition_bounds` (a singular ``v`` counts as κ = inf).
+    """
+
+    def __init__(self, a: _F) -> None:
+        self.a = a
+        self.lam, self.v = np.linalg.eig(a)
+        self.v_inv, good = batched_inverse(self.v)
+        low, high = np.full(a.shape[0], np.inf), np.full(a.shape[0], np.inf)
+        low[good], high[good] = stability.condition_bounds(self.v[good], self.v_inv[good])
+        self.max_real_pole = self.lam.real.max(axis=1)
+        self.stable = stability.stable_poles(self.lam)
+        self.modal_ok = low <= stability.MODAL_KAPPA_MAX
+        self.direct = ~(high < stability.RESPONSE_KAPPA_MAX)
+
+    def residues(self, b: _F, c: _F, rows: slice | NDArray = slice(None)) -> _C:
+        """:func:`residues` of the samples ``rows`` (``b``, ``c`` are full stacks)."""
+        return residues(self.v[rows], self.v_inv[rows], b[rows], c[rows])
+
+    def response(self, r: _C, b: _F, c: _F, d: _F, w: _F) -> _C:
+        """G(jw) of one output (residues ``r`` (N, n), ``b``, ``c`` (N, n), ``d`` (N,)) for w of
+        shape (N,) or (N, m) [rad/s]; direct solves for the samples flagged ``direct``."""
+        w2 = w if w.ndim == 2 else w[:, None]
+        g = d[:, None] + np.sum(
+            r[:, None, :] / (1j * w2[:, :, None] - self.lam[:, None, :]), axis=2
+        )
+        idx = np.flatnonzero(self.direct)
+        for j in range(w2.shape[1]) if idx.size else ():
+            g[idx, j] = direct_response(self.a[idx], b[idx], c[idx], d[idx], w2[idx, j])
+        return g if w.ndim == 2 else g[:, 0]
+
+
+def direct_response(a: _F, b: _F, c: _F, d: _F, w: _F) -> _C:
     """G(jw) per sample by direct solves: a (N,n,n), b (N,n), c (N,n), d (N,), w (N,) rad/s."""
     n = a.shape[1]
     m = 1j * w[:, None, None] * np.eye(n) - a
     x = np.linalg.solve(m, b[:, :, None].astype(complex))[:, :, 0]
     return np.einsum("ij,ij->i", c, x) + d
+
+
+def phase_from_dc(modal: ModalStack, r: _C, b: _F, c: _F, d: _F, dc: _F, f_hz: float = 10.0) -> _F:
+    """Phase at ``f_hz`` relative to the sign of the DC gain ``dc`` [deg], continuous from DC.
+
+    G is unwrapped along 80 log-spaced points from 1e-3 rad/s to ``f_hz``; rows whose ``dc`` is
+    0 or not finite are read against +1 (the caller masks unstable rows).
+    """
+    n = b.shape[0]
+    grid = np.tile(2 * np.pi * np.logspace(-3, math.log10(f_hz), 80), (n, 1))
+    sign = np.where(np.isfinite(dc) & (dc != 0), np.sign(dc), 1.0)
+    g = modal.response(r, b, c, d, grid) * sign[:, None]
+    return np.degrees(np.unwrap(np.angle(g), axis=1)[:, -1])
+
+
+def dc_gain(a: _F, b: _F, c: _F, d: _F) -> _F:
+    """``d − c a⁻¹ b`` per sample of a stack (nan where a is singular)."""
+    try:
+        return d - np.einsum("ij,ij->i", c, np.linalg.solve(a, b[:, :, None])[:, :, 0])
+    except np.linalg.LinAlgError:
+        out = np.full(a.shape[0], np.nan)
+        for i in range(a.shape[0]):
+            out[i] = dc_gain_direct(a[i], b[i], c[i], float(d[i]))
+        return out
+
+
+def dc_gain_direct(a: _F, b: _F, c: _F, d: float) -> float:
+    """``d − c a⁻¹ b`` of one system by a direct solve (``nan`` when a is singular)."""
+    try:
+        return float(d - c @ np.linalg.solve(a, b))
+    except np.linalg.LinAlgError:
+        return float("nan")
+
+
+def interval_sums(
+    a: _F, b: _F, mu: _C, absc: _F, *, highest: int = 4, exact_tail: bool = False
+) -> tuple[_F, ...]:
+    """``S_1 … S_highest`` with ``S_m = Σ_k |c_k|/dist(μ_k, [a, b])^m`` for intervals (K, M).
+
+    The bounds behind every certificate (``docs/batch-metrics.md``): ``|F^(p)| ≤ p!·S_(p+1)`` on
+    ``[a, b]`` for ``F(x) = e + Re Σ c_k/(x − μ_k)``. ``mu, absc`` are (K, m); ``b`` may be inf
+    (a tail). Only the even sums are formed; the odd ones are bounded by Cauchy–Schwarz,
+    ``S_(2j+1) ≤ √(S_2j S_(2j+2))`` with ``S_0 = Σ|c_k|``; ``exact_tail`` forms ``S_1`` exactly
+    on the tails. ``highest`` is 4 or 6.
+    """
+    even = [np.zeros_like(a) for _ in range(highest // 2)]
+    mur, mui = mu.real, mu.imag
+    for k in range(mu.shape[1]):
+        p = mur[:, k : k + 1]
+        with np.errstate(invalid="ignore"):
+            dx = np.maximum(np.maximum(a - p, p - b), 0.0)  # distance to the segment, along x
+        dx *= dx
+        dx += mui[:, k : k + 1] ** 2
+        inv_d2 = np.reciprocal(dx, out=dx)  # 1/d_k²
+        t = absc[:, k : k + 1] * inv_d2
+        for j, s in enumerate(even):
+            if j:
+                t *= inv_d2
+            s += t
+    s2, s4 = even[0], even[1]
+    s1 = np.sqrt(absc.sum(axis=1, keepdims=True) * s2)
+    if exact_tail:
+        finite = np.isfinite(b)
+        if not finite.all():
+            rows, cols = np.nonzero(~finite)
+            gap = np.maximum(a[rows, cols][:, None] - mur[rows], 0.0)
+            s1[rows, cols] = np.sum(absc[rows] / np.sqrt(gap * gap + mui[rows] ** 2), axis=1)
+    out = (s1, s2, np.sqrt(s2 * s4), s4)
+    if highest == 6:
+        out += (np.sqrt(s4 * even[2]), even[2])
+    return out
 
 
 # --- gain crossovers from the closed loop ----------------------------------------------------
@@ -30,10 +187,10 @@ _XLOCAL = np.array([-4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0])
 _XCOARSE = 16
 _NEWTON_RTOL = 1e-13
 _ROUNDS = 48
-_SLACK = 64.0 * np.finfo(float).eps
+_SLACK = 64.0 * np.finfo(float).eps  # rounding slack of the certificates
 
 
-def _h(x, mu, c, e):
+def _h(x: _F, mu: _C, c: _C, e: _F) -> tuple[_F, _F]:
     """h = e + Re Σ c_k/(x − μ_k) and dh/dx at ``x`` (K, M) for models ``mu, c`` (K, m).
 
     In real arithmetic (as ``batch_metrics._eval_points``): with x − μ_k = u − jq and
@@ -63,37 +220,12 @@ def _h(x, mu, c, e):
     return h, dh
 
 
-def _bounds(a, b, mu, absc, s0):
-    """S1..S4 = Σ|c_k|/dist(μ_k, [a, b])^m for intervals (K, M); b may be inf.
-
-    S2 and S4 are summed; the odd ones bounded by Cauchy–Schwarz (S1 <= √(S0 S2),
-    S3 <= √(S2 S4), S0 = Σ|c_k|), as batch_metrics does.
-    """
-    mur, q2 = mu.real, mu.imag**2
-    if a.shape[1] == 1:  # one interval per model: vectorise over the terms instead
-        with np.errstate(invalid="ignore"):
-            dx = np.maximum(np.maximum(a - mur, mur - b), 0.0)
-        inv = 1.0 / (dx * dx + q2)
-        w = absc * inv
-        s2, s4 = w.sum(axis=1)[:, None], (w * inv).sum(axis=1)[:, None]
-        return np.sqrt(s0 * s2), s2, np.sqrt(s2 * s4), s4
-    s2, s4 = np.zeros_like(a), np.zeros_like(a)
-    for k in range(mu.shape[1]):
-        sl = slice(k, k + 1)
-        re = mur[:, sl]
-        with np.errstate(invalid="ignore"):
-            dx = np.maximum(np.maximum(a - re, re - b), 0.0)
-        inv = 1.0 / (dx * dx + q2[:, sl])
-        w = absc[:, sl] * inv
-        s2 += w
-        s4 += w * inv
-    return np.sqrt(s0 * s2), s2, np.sqrt(s2 * s4), s4
-
-
-def _certify(a, b, ha, hb, da, db, mu, absc, e):
+def _certify(
+    a: _F, b: _F, ha: _F, hb: _F, da: _F, db: _F, mu: _C, absc: _F, e: _F
+) -> tuple[_B, _B]:
     """(no crossing, exactly one crossing) on intervals [a, b] of h (rigorous bounds)."""
     finite = np.isfinite(b)
-    s1, s2, s3, s4 = _bounds(a, b, mu, absc, absc.sum(axis=1)[:, None])
+    s1, s2, s3, s4 = interval_sums(a, b, mu, absc)
     hw = np.where(finite, 0.5 * (b - a), 0.0)
     slack0 = _SLACK * (np.abs(e)[:, None] + s1)
     e0 = hw * hw * s3 + slack0
@@ -106,7 +238,7 @@ def _certify(a, b, ha, hb, da, db, mu, absc, e):
     return np.where(finite, none, tail), np.where(finite, one, False)
 
 
-def pair_terms(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def pair_terms(lam: _C) -> tuple[_I, _B, _B]:
     """Which poles of each row make the terms of a sum over μ = −λ²: (indices, valid, local).
 
     One term per real pole and per conjugate pair (the member with Im λ > 0, weight 2); modes
@@ -122,9 +254,7 @@ def pair_terms(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return sel, np.take_along_axis(keep, sel, axis=1), local
 
 
-def phase_margins_from_t(
-    lam: np.ndarray, r: np.ndarray, dd: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def phase_margins_from_t(lam: _C, r: _C, dd: _F) -> tuple[_F, _B]:
     """Phase margins (deg, smallest |PM|; inf without a crossover) and the failed samples.
 
     ``T(jω) = dd + Σ_k r_k/(jω − λ_k)`` per sample (poles ``lam`` and residues ``r``, (K, n);
@@ -217,7 +347,9 @@ def phase_margins_from_t(
     return pm, failed
 
 
-def _newton(s, lo, hi, hlo, hhi, mu, c, e, iterations: int = 60) -> np.ndarray:
+def _newton(
+    s: _I, lo: _F, hi: _F, hlo: _F, hhi: _F, mu: _C, c: _C, e: _F, iterations: int = 60
+) -> _F:
     """The root of h in each certified bracket [lo, hi] (h monotone there): Newton steps from
     the secant point, bisection when a step leaves the bracket; relative step 1e-13 in x."""
     lo, hi = lo.copy(), hi.copy()

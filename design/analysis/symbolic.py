@@ -23,6 +23,7 @@ import numpy as np
 from swashlab.design.loop.architecture import controlled_linear_model
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
 from swashlab.models import PlantParameters
+from swashlab.models.errors import BadInput
 from swashlab.models.plants import PlantKind
 
 __all__ = ["SymbolicDesign", "bandwidth_gradient", "peak_gradient"]
@@ -47,7 +48,7 @@ class SymbolicDesign:
         names = model.parameter_names
         unknown = [v for v in self.variables if v not in names]
         if unknown:
-            raise ValueError(f"design variable {unknown[0]}: not a parameter of the model")
+            raise BadInput(f"design variable {unknown[0]}: not a parameter of the model")
         base = model.parameter_vector(self.params, self.controller.vector())
         self.z = ca.MX.sym("z", len(self.variables))
         entries = [ca.MX(float(v)) for v in base]
@@ -87,10 +88,12 @@ class SymbolicDesign:
         return self._response(a, b[:, i], c[o, :], d[o, i], w)
 
     def gain_sq(self, output: str, w: ca.MX, input: str = "x_i") -> ca.MX:
+        """|G(jw)|² from ``input`` to ``output``; ``w`` in rad/s."""
         re, im = self.response(output, w, input)
         return re**2 + im**2
 
     def dc_gain(self, output: str, input: str = "x_i") -> ca.MX:
+        """Signed DC gain ``d − c A⁻¹ b`` from ``input`` to ``output``."""
         a, b, c, d = self._abcd
         o, i = self._outputs.index(output), self._inputs.index(input)
         return d[o, i] - c[o, :] @ ca.solve(a, b[:, i], LINEAR_SOLVER)
@@ -104,6 +107,7 @@ class SymbolicDesign:
         return -re, -im
 
     def has_output(self, name: str) -> bool:
+        """Whether the controlled model has the output ``name``."""
         return name in self._outputs
 
 

@@ -6,31 +6,31 @@ import argparse
 import json
 from pathlib import Path
 
-from swashlab.design.analysis.evaluation import Design
-from swashlab.design.cli.common import (
-    add_design_arguments,
-    add_param_arguments,
-    infer_structure,
-    parse_design,
-    plant_overrides,
-)
+from swashlab.design.cli.common import add_design_options, args_design, design_values
 from swashlab.design.cli.output import print_json, table
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
+from swashlab.design.loop.design import Design
 from swashlab.design.robustness.certificate import Certificate, certify, parse_range
-from swashlab.models import PlantParameters, thesis
+from swashlab.models import PlantParameters
+from swashlab.models.errors import BadInput
+
+__all__ = ["register", "study_design"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``swashlab certify`` to the command parsers ``sub``."""
     parser = sub.add_parser(
         "certify",
         help="common quadratic Lyapunov function over a parameter box (SDP), checked by sampling",
     )
-    parser.add_argument("kind", choices=("2mass", "3mass"))
-    add_param_arguments(parser)
-    add_design_arguments(parser)
+    parser.add_argument(
+        "kind",
+        choices=("2mass", "3mass"),
+        help="plant model: 2mass (piston and a rotor mass) or 3mass (piston, swashplate, blades)",
+    )
+    add_design_options(parser)
     parser.add_argument(
         "--study",
-        default=None,
         metavar="RESULT_OR_STUDY_FILE",
         help="certify a study's best design: its result.json, results folder or study file",
     )
@@ -55,7 +55,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="corners",
         help="vertex set: the box's corners (exact hull) or the θ box (conservative)",
     )
-    parser.add_argument("--solver", choices=("CLARABEL", "SCS"), default="CLARABEL")
+    parser.add_argument(
+        "--solver",
+        choices=("CLARABEL", "SCS"),
+        default="CLARABEL",
+        help="the cvxpy SDP solver (default CLARABEL; SCS is first-order, looser)",
+    )
     parser.add_argument(
         "--decay-steps",
         type=int,
@@ -76,9 +81,9 @@ def _load_record(target: str) -> dict:
         try:
             return json.loads(path.read_text(encoding="utf-8"))
         except OSError as exc:
-            raise ValueError(f"--study {target}: cannot read ({exc.strerror})") from None
+            raise BadInput(f"--study {target}: cannot read ({exc.strerror})") from None
         except json.JSONDecodeError as exc:
-            raise ValueError(f"--study {target}: not JSON ({exc.msg}, line {exc.lineno})") from None
+            raise BadInput(f"--study {target}: not JSON ({exc.msg}, line {exc.lineno})") from None
     return load_result(load_study(path).results_dir)
 
 
@@ -89,7 +94,7 @@ def study_design(target: str) -> Design:
     record = _load_record(target)
     best = record.get("best") if isinstance(record, dict) else None
     if not best:
-        raise ValueError(f"--study {target}: the record has no best design")
+        raise BadInput(f"--study {target}: the record has no best design")
     try:
         if "design" in best:
             return design_from_dict(best["design"])
@@ -103,24 +108,19 @@ def study_design(target: str) -> Design:
             ControllerParameters(**{**record["controller"], **control}),
         )
     except (KeyError, TypeError) as exc:
-        raise ValueError(f"--study {target}: not a study record ({exc})") from None
+        raise BadInput(f"--study {target}: not a study record ({exc})") from None
 
 
 def _design(args: argparse.Namespace) -> Design:
-    plant_design, controller_values = parse_design(args.design)
-    plant_values = {**plant_overrides(args), **plant_design}
-    if args.servo_damping is not None:
-        controller_values["servo_damping_ratio"] = args.servo_damping
     if args.study is None:
-        params = thesis(**plant_values)
-        controller = ControllerParameters.default(**controller_values)
-        return Design(args.kind, params, infer_structure(args, controller_values), controller)
+        return args_design(args)
+    plant_values, controller_values = design_values(args)
     for flag, value in (("--sca", args.sca), ("--feedback-actuator", args.feedback_actuator)):
         if value is not None:
-            raise ValueError(f"{flag}: not with --study (the study fixes the structure)")
+            raise BadInput(f"{flag}: not with --study (the study fixes the structure)")
     base = study_design(args.study)
     if base.kind != args.kind:
-        raise ValueError(f"--study {args.study}: its design is {base.kind}, not {args.kind}")
+        raise BadInput(f"--study {args.study}: its design is {base.kind}, not {args.kind}")
     return Design(
         base.kind,
         base.params.replace(**plant_values),
@@ -131,15 +131,15 @@ def _design(args: argparse.Namespace) -> Design:
 
 def _run(args: argparse.Namespace) -> int:
     if args.samples < 0:
-        raise ValueError(f"--samples: must be >= 0, got {args.samples}")
+        raise BadInput(f"--samples: must be >= 0, got {args.samples}")
     if args.decay_steps < 0:
-        raise ValueError(f"--decay-steps: must be >= 0, got {args.decay_steps}")
+        raise BadInput(f"--decay-steps: must be >= 0, got {args.decay_steps}")
     design = _design(args)
     ranges: dict[str, tuple[float, float]] = {}
     for text in args.range:
         name, bounds = parse_range(text, design)
         if name in ranges:
-            raise ValueError(f"range {text}: {name} is given twice")
+            raise BadInput(f"range {text}: {name} is given twice")
         ranges[name] = bounds
     cert = certify(
         design,

@@ -7,13 +7,33 @@ import math
 
 from swashlab.design.loop.controller import (
     DESIGN_ALIASES,
+    FEEDBACK_ACTUATORS,
+    SCA_LAWS,
     ControllerParameters,
     ControllerStructure,
 )
+from swashlab.design.loop.design import Design
+from swashlab.models import thesis
+from swashlab.models.errors import BadInput
+from swashlab.models.parameter_files import file_overrides
 from swashlab.models.parameters import PlantParameters, parse_assignments
+from swashlab.models.reads import check_overrides
+
+__all__ = [
+    "add_at_argument",
+    "add_design_arguments",
+    "add_design_options",
+    "add_param_arguments",
+    "args_design",
+    "design_values",
+    "infer_structure",
+    "parse_design",
+    "plant_overrides",
+]
 
 
 def add_param_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--param NAME=VALUE`` (repeatable) and ``--json``."""
     parser.add_argument(
         "--param",
         action="append",
@@ -21,10 +41,17 @@ def add_param_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME=VALUE",
         help="override a plant parameter (see `swashlab model show`)",
     )
+    parser.add_argument(
+        "--params",
+        default=None,
+        metavar="FILE",
+        help="a parameter-set file (TOML/JSON, e.g. from `swashlab identify`); --param wins",
+    )
     parser.add_argument("--json", action="store_true", help="machine-readable output")
 
 
 def add_design_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--design``, ``--sca``, ``--feedback-actuator`` and ``--servo-damping``."""
     parser.add_argument(
         "--design",
         default="",
@@ -35,20 +62,17 @@ def add_design_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--sca",
-        choices=("none", "P", "PI", "PID"),
-        default=None,
+        choices=SCA_LAWS,
         help="SCA law (default: inferred from the gains given)",
     )
     parser.add_argument(
         "--feedback-actuator",
-        choices=("none", "servo", "ideal"),
-        default=None,
+        choices=FEEDBACK_ACTUATORS,
         help="rotor feedback actuator (default: servo when f2_f1 > 0)",
     )
     parser.add_argument(
         "--servo-damping",
         type=float,
-        default=None,
         help="servo damping ratio of eq. 4.3 (thesis as printed: 7)",
     )
 
@@ -62,24 +86,25 @@ def parse_design(text: str) -> tuple[dict[str, float], dict[str, float]]:
         name, sep, value_text = item.partition("=")
         name = name.strip()
         if not sep:
-            raise ValueError(f"--design {item!r}: expected NAME=VALUE")
+            raise BadInput(f"--design {item!r}: expected NAME=VALUE")
         target = DESIGN_ALIASES.get(name, name)
         try:
             value = float(value_text)
         except ValueError:
-            raise ValueError(f"--design {name}: {value_text.strip()!r} is not a number") from None
+            raise BadInput(f"--design {name}: {value_text.strip()!r} is not a number") from None
         if not math.isfinite(value):
-            raise ValueError(f"--design {name}: must be finite, got {value_text.strip()}")
+            raise BadInput(f"--design {name}: must be finite, got {value_text.strip()}")
         if target in PlantParameters.names():
             plant[target] = value
         elif target in known:
             controller[target] = value
         else:
-            raise ValueError(f"--design {name}: unknown design variable")
+            raise BadInput(f"--design {name}: unknown design variable")
     return plant, controller
 
 
 def infer_structure(args: argparse.Namespace, controller: dict[str, float]) -> ControllerStructure:
+    """The structure ``--sca``/``--feedback-actuator`` give, else the one the gains imply."""
     sca = args.sca
     if sca is None:
         sca = "none"
@@ -101,4 +126,39 @@ def infer_structure(args: argparse.Namespace, controller: dict[str, float]) -> C
 
 
 def plant_overrides(args: argparse.Namespace) -> dict[str, float]:
-    return parse_assignments(args.param)
+    """The ``--params FILE`` values, then the ``--param`` assignments over them, by name."""
+    path = getattr(args, "params", None)
+    from_file = file_overrides(path, kind=getattr(args, "kind", None)) if path else {}
+    return {**from_file, **parse_assignments(args.param)}
+
+
+def add_at_argument(parser: argparse.ArgumentParser, help: str) -> None:
+    """``--at VALUE``: a scheduling value to interpolate a gain table's design at."""
+    parser.add_argument("--at", type=float, metavar="VALUE", help=help)
+
+
+def add_design_options(parser: argparse.ArgumentParser) -> None:
+    """Every option of one design: ``--param``, ``--json`` and the design's own."""
+    add_param_arguments(parser)
+    add_design_arguments(parser)
+
+
+def design_values(args: argparse.Namespace) -> tuple[dict[str, float], dict[str, float]]:
+    """(plant values, controller values) of ``--param``, ``--design`` and ``--servo-damping``.
+
+    ``--design`` wins over ``--param`` for a plant parameter given by both.
+    """
+    plant_design, controller = parse_design(args.design)
+    plant = {**plant_overrides(args), **plant_design}
+    if args.servo_damping is not None:
+        controller["servo_damping_ratio"] = args.servo_damping
+    return plant, controller
+
+
+def args_design(args: argparse.Namespace) -> Design:
+    """The design the options give, on the thesis's datasheet for the rest."""
+    plant, values = design_values(args)
+    check_overrides(args.kind, plant)
+    params = thesis(**plant)
+    controller = ControllerParameters.default(**values)
+    return Design(args.kind, params, infer_structure(args, values), controller)

@@ -5,20 +5,19 @@ from __future__ import annotations
 import argparse
 import math
 
-from swashlab.design.analysis.evaluation import Design, evaluate
-from swashlab.design.cli.common import (
-    add_design_arguments,
-    add_param_arguments,
-    infer_structure,
-    parse_design,
-    plant_overrides,
-)
-from swashlab.design.cli.output import print_json, table
-from swashlab.design.loop.controller import ControllerParameters
-from swashlab.models import thesis
+from swashlab.design.analysis.evaluation import Usage, evaluate
+from swashlab.design.analysis.usage_limits import over_limits, usage_checks
+from swashlab.design.cli.common import add_at_argument, add_design_options, args_design
+from swashlab.design.cli.output import print_json, state_space_data, table
+from swashlab.models.errors import BadInput
+from swashlab.models.units import M3_PER_S_TO_L_PER_MIN
+
+__all__ = ["register"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``swashlab evaluate`` to the command parsers ``sub``: one design from KIND and its
+    options, or a gain table's rows (``--table``, optionally interpolated ``--at`` a value)."""
     parser = sub.add_parser(
         "evaluate",
         help="all metrics of one design",
@@ -26,19 +25,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         "table re-evaluated (--table, as `swashlab import`), or its design interpolated --at a "
         "scheduling value and checked for stability and the table's constraints.",
     )
-    parser.add_argument("kind", nargs="?", choices=("2mass", "3mass"))
-    add_param_arguments(parser)
-    add_design_arguments(parser)
+    parser.add_argument(
+        "kind",
+        nargs="?",
+        choices=("2mass", "3mass"),
+        help="plant model: 2mass (piston and a rotor mass) or 3mass (piston, swashplate, blades)",
+    )
+    add_design_options(parser)
     parser.add_argument("--ss", action="store_true", help="add the closed-loop A, B, C, D (JSON)")
     parser.add_argument(
         "--table", metavar="FILE", help="re-evaluate a gain table (.csv, .json, .mat or folder)"
     )
-    parser.add_argument(
-        "--at",
-        type=float,
-        default=None,
-        metavar="VALUE",
-        help="with --table: the design linearly interpolated at this scheduling value",
+    add_at_argument(
+        parser, "with --table: the design linearly interpolated at this scheduling value"
     )
     parser.set_defaults(run=_run)
 
@@ -60,21 +59,16 @@ def _run(args: argparse.Namespace) -> int:
             if getattr(args, name, None) not in (None, "", [], False)
         ]
         if given:
-            raise ValueError(f"--table: the table fixes the design; drop {given[0]}")
+            raise BadInput(f"--table: the table fixes the design; drop {given[0]}")
         from swashlab.design.cli.gaintable import import_table
 
         return import_table(argparse.Namespace(table=args.table, at=args.at, json=args.json))
     if args.kind is None:
-        raise ValueError("evaluate: give KIND (2mass or 3mass), or --table FILE")
+        raise BadInput("evaluate: give KIND (2mass or 3mass), or --table FILE")
     if args.at is not None:
-        raise ValueError("--at: only with --table")
-    plant_design, controller_values = parse_design(args.design)
-    params = thesis(**{**plant_overrides(args), **plant_design})
-    if args.servo_damping is not None:
-        controller_values["servo_damping_ratio"] = args.servo_damping
-    controller = ControllerParameters.default(**controller_values)
-    structure = infer_structure(args, controller_values)
-    design = Design(args.kind, params, structure, controller)
+        raise BadInput("--at: only with --table")
+    design = args_design(args)
+    params, structure, controller = design.params, design.structure, design.controller
     result = evaluate(design)
     data = {
         "model": args.kind,
@@ -82,17 +76,15 @@ def _run(args: argparse.Namespace) -> int:
         "design": {"layshaft_ratio": params.layshaft_ratio, **controller.as_dict()},
         **result.to_dict(),
     }
+    labels = {}
+    for key, usage in (("sine_usage", result.sine_usage), ("step_usage", result.step_usage)):
+        if usage is not None and data.get(key) is not None:
+            data[key]["limits"] = usage_checks(usage, params)
+            labels[_usage_label(usage)] = usage
+    over = over_limits(labels, params)
+    data["within_limits"] = not over
     if args.ss:
-        ss = design.state_space()
-        data["state_space"] = {
-            "states": [{"name": s.name, "unit": s.unit, "scale": s.scale} for s in ss.states],
-            "inputs": [{"name": s.name, "unit": s.unit} for s in ss.inputs],
-            "outputs": [{"name": s.name, "unit": s.unit} for s in ss.outputs],
-            "A": ss.A,
-            "B": ss.B,
-            "C": ss.C,
-            "D": ss.D,
-        }
+        data["state_space"] = state_space_data(design.state_space(), ("name", "unit", "scale"))
     if args.json:
         print_json(data)
         return 0
@@ -127,18 +119,15 @@ def _run(args: argparse.Namespace) -> int:
     for usage in (result.sine_usage, result.step_usage):
         if usage is None:
             continue
-        label = (
-            f"sine {usage.amplitude_m * 100:g} cm @ {usage.frequency_hz:.3g} Hz"
-            if usage.test == "sine"
-            else f"step {usage.amplitude_m * 100:g} cm"
-        )
+        label = _usage_label(usage)
         p = usage.peaks
+        checks = usage_checks(usage, params)
         usage_rows.append(
             (
                 label,
-                p.get("x_v", math.nan) * 1e3,
-                usage.peak_flow_l_per_min,
-                p.get("x_p", math.nan) * 1e3,
+                _marked(p.get("x_v", math.nan) * 1e3, checks.get("x_v")),
+                _marked(usage.peak_flow_l_per_min, checks.get("Q_L")),
+                _marked(p.get("x_p", math.nan) * 1e3, checks.get("x_p")),
                 p.get("x_SCA", math.nan) * 1e3,
                 p.get("x_fbact", math.nan) * 1e3,
             )
@@ -159,7 +148,26 @@ def _run(args: argparse.Namespace) -> int:
     )
     print(
         f"limits: spool {params.valve_max_opening * 1e3:g} mm, pump share "
-        f"{params.pump_flow_per_fca * 6e4:.2f} L/min, stroke ±{params.piston_half_stroke * 1e3:g}"
-        " mm"
+        f"{params.pump_flow_per_fca * M3_PER_S_TO_L_PER_MIN:.2f} L/min, "
+        f"stroke ±{params.piston_half_stroke * 1e3:g} mm"
+    )
+    print(
+        "within limits: yes"
+        if not over
+        else f"within limits: NO ({'; '.join(over)} over its limit)"
     )
     return 0
+
+
+def _usage_label(usage: Usage) -> str:
+    """``sine 1 cm @ 4.1 Hz`` or ``step 1 cm``: the pilot input of a usage row."""
+    if usage.test == "sine":
+        return f"sine {usage.amplitude_m * 100:g} cm @ {usage.frequency_hz:.3g} Hz"
+    return f"step {usage.amplitude_m * 100:g} cm"
+
+
+def _marked(value: float, check: dict | None) -> float | str:
+    """A usage figure as the table prints it, with ``(over)`` when above its limit."""
+    if check is None or check["within_limit"]:
+        return value
+    return f"{value:.6g} (over)"

@@ -11,16 +11,28 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
+from collections.abc import Callable
+from pathlib import Path
 
+from swashlab.design.cli.common import add_at_argument
 from swashlab.design.cli.output import print_json, table
+from swashlab.models.errors import BadInput, SwashlabError
+
+__all__ = ["EXIT_NOT_REPRODUCED", "import_table", "register"]
 
 EXIT_NOT_REPRODUCED = 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``swashlab table``, ``export`` and ``import`` to the command parsers ``sub``."""
     parser = sub.add_parser("table", help="gain tables: a study optimised per operating point")
-    commands = parser.add_subparsers(dest="table_command", required=True)
+    commands = parser.add_subparsers(
+        dest="table_command",
+        required=True,
+        help="what to do with a gain table; `swashlab table COMMAND --help` for its arguments",
+    )
     run = commands.add_parser("run", help="run a scheduled study file, write gain-table.json")
     run.add_argument("file", help="study file (TOML) with a [schedule] table")
     run.add_argument("--quick", action="store_true", help="quick_starts at the first point")
@@ -34,12 +46,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     export.add_argument(
         "--format",
         choices=("csv", "json", "mat"),
-        default=None,
         help="output format (default: from --out's suffix)",
     )
     export.add_argument(
         "--out",
-        default=None,
         help="output file (default: gain-table.<format> / best-design.<format> beside RESULT)",
     )
     export.set_defaults(run=_export)
@@ -50,13 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="re-evaluate a gain table (CSV, JSON or MAT), or its interpolated design --at",
     )
     imp.add_argument("table", help="gain table: .csv, .json, .mat, or a results folder")
-    imp.add_argument(
-        "--at",
-        type=float,
-        default=None,
-        metavar="VALUE",
-        help="evaluate the design linearly interpolated at this scheduling value",
-    )
+    add_at_argument(imp, "evaluate the design linearly interpolated at this scheduling value")
     imp.add_argument("--json", action="store_true", help="machine-readable output")
     imp.set_defaults(run=import_table)
 
@@ -110,11 +114,40 @@ def _export(args: argparse.Namespace) -> int:
     if fmt is None:
         suffix = (args.out or "").rpartition(".")[2].lower() if args.out else ""
         if suffix not in ("csv", "json", "mat"):
-            raise ValueError("--format: required (csv, json or mat) unless --out ends in one")
+            raise BadInput("--format: required (csv, json or mat) unless --out ends in one")
         fmt = suffix
+    if args.out is not None:
+        _check_out(args.out)
     path = export_table(args.result, fmt, args.out)
     print(f"wrote {path} ({fmt})")
     return 0
+
+
+def _check_out(out: str) -> None:
+    """``--out`` must be a file path in an existing folder, checked before any work starts."""
+    path = Path(out)
+    if path.is_dir():
+        raise BadInput(f"--out {out}: is a folder; give a file path")
+    folder = path.parent
+    if not folder.is_dir():
+        what = "is not a folder" if folder.exists() else "does not exist"
+        raise BadInput(f"--out {out}: the folder {folder} {what}")
+    if not os.access(folder, os.W_OK):
+        raise BadInput(f"--out {out}: the folder {folder} is not writable")
+
+
+def _evaluated(source: str, compute: Callable[[], dict]) -> dict:
+    """``compute()``; a design the evaluation refuses (a non-finite state matrix from huge
+    gains) is one short line naming the table file rather than a traceback."""
+    from swashlab.design.study.validation import bounded
+
+    try:
+        return compute()
+    except SwashlabError:
+        raise
+    except ValueError as exc:
+        problem = bounded(str(exc).partition(": [")[0], 160)  # no matrix dump
+        raise BadInput(f"{source}: its design cannot be evaluated ({problem})") from None
 
 
 def import_table(args: argparse.Namespace) -> int:
@@ -123,13 +156,13 @@ def import_table(args: argparse.Namespace) -> int:
 
     data = load_table(args.table)
     if args.at is not None:
-        report = interpolate(data, args.at)
+        report = _evaluated(args.table, lambda: interpolate(data, args.at))
         if args.json:
             print_json(report)
         else:
             _print_interpolated(report)
         return 0
-    report = reevaluate(data)
+    report = _evaluated(args.table, lambda: reevaluate(data))
     if args.json:
         print_json(report)
     else:

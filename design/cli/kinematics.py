@@ -6,20 +6,30 @@ import argparse
 import math
 
 from swashlab.design.cli.output import print_json, table
+from swashlab.models.errors import BadInput
 from swashlab.models.kinematics import (
     SwashplateGeometry,
     fca_displacements_to_pilot,
     pilot_to_fca_displacements,
     swashplate_attitude,
 )
+from swashlab.models.parameters import thesis
+
+__all__ = ["DESCRIPTION", "register"]
+
+DESCRIPTION = (
+    "Pilot inputs are the 'd' of thesis table 1.3 in metres of FCA travel; "
+    "FCA displacements are forward, left, right in metres (+ extends)."
+)
+"""The command's ``--help`` text."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``swashlab kinematics`` to the command parsers ``sub``."""
     parser = sub.add_parser(
         "kinematics",
         help="FCA displacements and swashplate angles from pilot inputs, or angles from FCAs",
-        description="Pilot inputs are the 'd' of thesis table 1.3 in metres of FCA travel; "
-        "FCA displacements are forward, left, right in metres (+ extends).",
+        description=DESCRIPTION,
     )
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--col", type=float, metavar="M", help="collective [m]")
@@ -37,19 +47,46 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=_run)
 
 
+def _within_stroke(flag: str, values: list[float], stroke_m: float) -> None:
+    """One line naming ``flag`` and the range if a value is not finite or beyond the stroke."""
+    for value in values:
+        if not math.isfinite(value) or abs(value) > stroke_m:
+            shown = value if len(values) == 1 else " ".join(f"{v:g}" for v in values)
+            raise BadInput(
+                f"{flag}: must be within ±{stroke_m:g} m (the FCA's ±{stroke_m * 1e3:g} mm "
+                f"stroke), got {shown}"
+            )
+
+
+def _check_inputs(args: argparse.Namespace) -> None:
+    """The flags against their physical ranges, before any kinematics is computed."""
+    if not (math.isfinite(args.side) and args.side > 0):
+        raise BadInput(f"--side: must be a positive length in metres, got {args.side}")
+    stroke = thesis().piston_half_stroke
+    if args.fca is not None:
+        _within_stroke("--fca", list(args.fca), stroke)
+    for name in ("col", "lon", "lat"):
+        value = getattr(args, name)
+        if value is not None:
+            _within_stroke(f"--{name}", [value], stroke)
+
+
 def _run(args: argparse.Namespace) -> int:
+    _check_inputs(args)
     geometry = SwashplateGeometry(side_length=args.side)
+    stroke_m = thesis().piston_half_stroke
     if args.fca is not None:
         if args.lon is not None or args.lat is not None:
-            raise ValueError("--lon/--lat: give either pilot inputs (--col --lon --lat) or --fca")
+            raise BadInput("--lon/--lat: give either pilot inputs (--col --lon --lat) or --fca")
         displacements = list(args.fca)
         col, lon, lat = fca_displacements_to_pilot(displacements, geometry)
     else:
         col, lon, lat = args.col, args.lon or 0.0, args.lat or 0.0
         displacements = [float(d) for d in pilot_to_fca_displacements(col, lon, lat, geometry)]
+        _within_stroke("--col/--lon/--lat: the FCA displacements", displacements, stroke_m)
     for name, value in (("col", col), ("lon", lon), ("lat", lat)):
         if not math.isfinite(value):
-            raise ValueError(f"--{name}: must be finite, got {value}")
+            raise BadInput(f"--{name}: must be finite, got {value}")
     attitude = swashplate_attitude(displacements, geometry)
     data = {
         "pilot": {"col_m": float(col), "lon_m": float(lon), "lat_m": float(lat)},

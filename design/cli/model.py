@@ -7,42 +7,65 @@ import time
 
 import numpy as np
 
-from swashlab.design.cli.output import print_json, table
+from swashlab.design.cli.output import SIGNAL_FIELDS, print_json, state_space_data, table
 from swashlab.models import KINDS, linear_model, nonlinear_model, parameter_info, thesis
 from swashlab.models.bench import BENCH_SINE_TESTS, run_bench_test
-from swashlab.models.parameters import parse_assignments
+from swashlab.models.errors import BadInput
+from swashlab.models.parameter_files import file_overrides
+from swashlab.models.parameters import PlantParameters, parse_assignments
+from swashlab.models.reads import check_overrides
+from swashlab.models.units import M3_PER_S_TO_L_PER_MIN
+
+__all__ = ["modes", "register"]
+
+_KIND = (
+    "plant model: 1mass (piston and load as one mass), 2mass (piston and a rotor mass) or "
+    "3mass (piston, swashplate and blades)"
+)
+_LOOP = (
+    "closed: the mechanical feedback lever closes the loop, pilot input x_i; open: the spool "
+    "opening x_v is the input (default closed)"
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``swashlab model`` to the command parsers ``sub``."""
     parser = sub.add_parser("model", help="inspect the plant models")
-    commands = parser.add_subparsers(dest="model_command", required=True)
+    commands = parser.add_subparsers(
+        dest="model_command",
+        required=True,
+        help="what to show; `swashlab model COMMAND --help` for its arguments",
+    )
 
     show = commands.add_parser("show", help="parameters, modes, DC gain, poles, stability")
     _common(show)
-    show.add_argument("--loop", choices=("closed", "open"), default="closed")
+    show.add_argument("--loop", choices=("closed", "open"), default="closed", help=_LOOP)
     show.set_defaults(run=_show)
 
     ss = commands.add_parser("ss", help="A, B, C, D with signal names and units")
     _common(ss)
-    ss.add_argument("--loop", choices=("closed", "open"), default="closed")
+    ss.add_argument("--loop", choices=("closed", "open"), default="closed", help=_LOOP)
     ss.set_defaults(run=_ss)
 
     sim = commands.add_parser("simulate", help="a thesis bench sine test on the nonlinear model")
     sim.add_argument("test", choices=tuple(BENCH_SINE_TESTS), help="thesis 3.1.4.2 test name")
-    sim.add_argument("--kind", choices=KINDS, default="3mass")
+    sim.add_argument("--kind", choices=KINDS, default="3mass", help=_KIND + " (default 3mass)")
     sim.add_argument("--duration", type=float, default=30.0, help="simulated time [s]")
     _params(sim)
     sim.set_defaults(run=_simulate)
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("kind", choices=KINDS)
+    parser.add_argument("kind", choices=KINDS, help=_KIND)
     _params(parser)
 
 
 def _params(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--param", action="append", default=[], metavar="NAME=VALUE", help="override a parameter"
+    )
+    parser.add_argument(
+        "--params", default=None, metavar="FILE", help="a parameter-set file; --param wins"
     )
     parser.add_argument("--json", action="store_true", help="machine-readable output")
 
@@ -64,8 +87,17 @@ def modes(poles: np.ndarray) -> list[dict[str, float]]:
     return out
 
 
+def _overridden(args: argparse.Namespace) -> PlantParameters:
+    """The datasheet (``--params FILE`` or the default) with ``--param`` on top; an override the
+    model kind ignores is refused."""
+    overrides = parse_assignments(args.param)
+    check_overrides(args.kind, overrides)
+    base = file_overrides(args.params, kind=args.kind) if args.params else {}
+    return thesis(**{**base, **overrides})
+
+
 def _show(args: argparse.Namespace) -> int:
-    params = thesis(**parse_assignments(args.param))
+    params = _overridden(args)
     ss = linear_model(args.kind, args.loop).numeric(params)
     poles = ss.poles()
     stable = bool(np.all(poles.real < 0))
@@ -126,25 +158,13 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _ss(args: argparse.Namespace) -> int:
-    params = thesis(**parse_assignments(args.param))
+    params = _overridden(args)
     ss = linear_model(args.kind, args.loop).numeric(params)
-
-    def signals(group):
-        return [
-            {"name": s.name, "unit": s.unit, "description": s.description, "scale": s.scale}
-            for s in group
-        ]
 
     data = {
         "model": f"{args.kind} ({args.loop} loop, linear)",
         "note": "x_si = scale * x: states are scaled; inputs and outputs are SI",
-        "states": signals(ss.states),
-        "inputs": signals(ss.inputs),
-        "outputs": signals(ss.outputs),
-        "A": ss.A,
-        "B": ss.B,
-        "C": ss.C,
-        "D": ss.D,
+        **state_space_data(ss, SIGNAL_FIELDS, SIGNAL_FIELDS),
     }
     if args.json:
         print_json(data)
@@ -159,9 +179,9 @@ def _ss(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    params = thesis(**parse_assignments(args.param))
+    params = _overridden(args)
     if not np.isfinite(args.duration) or args.duration <= 0:
-        raise ValueError(f"--duration: must be a positive number of seconds, got {args.duration}")
+        raise BadInput(f"--duration: must be a positive number of seconds, got {args.duration}")
     test = BENCH_SINE_TESTS[args.test]
     system = nonlinear_model(args.kind)
     started = time.perf_counter()
@@ -179,7 +199,7 @@ def _simulate(args: argparse.Namespace) -> int:
         "measured_phase_lag_deg": test.measured_phase_lag_deg,
         "P_A_range_pa": [float(sim["P_A"].min()), float(sim["P_A"].max())],
         "P_B_range_pa": [float(sim["P_B"].min()), float(sim["P_B"].max())],
-        "peak_supply_flow_l_per_min": float(sim["Q_S"].max() * 6e4),
+        "peak_supply_flow_l_per_min": float(sim["Q_S"].max() * M3_PER_S_TO_L_PER_MIN),
         "peak_spool_opening_m": float(np.abs(sim["x_v"]).max()),
         "simulated_time_s": args.duration,
         "wall_time_s": elapsed,
@@ -213,7 +233,7 @@ def _simulate(args: argparse.Namespace) -> int:
     )
     print(
         f"peak supply flow {data['peak_supply_flow_l_per_min']:.2f} L/min "
-        f"(pump share {params.pump_flow_per_fca * 6e4:.2f} L/min per FCA); "
+        f"(pump share {params.pump_flow_per_fca * M3_PER_S_TO_L_PER_MIN:.2f} L/min per FCA); "
         f"{args.duration:g} s simulated in {elapsed * 1e3:.0f} ms"
     )
     return 0

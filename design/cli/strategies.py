@@ -3,19 +3,29 @@
 from __future__ import annotations
 
 import argparse
-import math
 
+from swashlab.design.analysis.evaluation import evaluate_strategies
 from swashlab.design.cli.common import add_param_arguments, plant_overrides
-from swashlab.design.cli.output import print_json, table
+from swashlab.design.cli.output import number, print_json, table
 from swashlab.design.loop.controller import ControllerParameters
-from swashlab.design.loop.strategies import evaluate_strategies, strategies
+from swashlab.design.loop.strategies import strategies
 from swashlab.design.report.bode import bode_overlay
 from swashlab.models import thesis
+from swashlab.models.reads import check_overrides
+
+__all__ = ["register"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``swashlab strategies`` to the command parsers ``sub``."""
     parser = sub.add_parser("strategies", help="thesis table 4.1: f2/f1 strategies x P/PI SCA")
-    parser.add_argument("kind", nargs="?", choices=("2mass", "3mass"), default="3mass")
+    parser.add_argument(
+        "kind",
+        nargs="?",
+        choices=("2mass", "3mass"),
+        default="3mass",
+        help="plant model: 2mass or 3mass (piston, swashplate, blades; the default)",
+    )
     add_param_arguments(parser)
     parser.add_argument(
         "--servo-damping",
@@ -23,13 +33,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=7.0,
         help="damping ratio of the eq. 4.3 servo (7 as printed, 0.7 intended)",
     )
-    parser.add_argument("--feedback-actuator", choices=("servo", "ideal"), default="servo")
-    parser.add_argument("--plot", default=None, metavar="PNG", help="write a Bode overlay here")
+    parser.add_argument(
+        "--feedback-actuator",
+        choices=("servo", "ideal"),
+        default="servo",
+        help="the actuator that feeds the SCA back: servo (eq. 4.3, the default) or ideal",
+    )
+    parser.add_argument("--plot", metavar="PNG", help="write a Bode overlay here")
     parser.set_defaults(run=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    params = thesis(**plant_overrides(args))
+    overrides = plant_overrides(args)
+    check_overrides(args.kind, overrides)
+    params = thesis(**overrides)
     controller = ControllerParameters.default(servo_damping_ratio=args.servo_damping)
     items = strategies(args.kind, params, controller, feedback_actuator=args.feedback_actuator)
     results = evaluate_strategies(items)
@@ -56,7 +73,7 @@ def _run(args: argparse.Namespace) -> int:
                 f"{usage.peaks['x_v'] * 1e3:.3f}" if usage else "",
                 f"{usage.peak_flow_l_per_min:.1f}" if usage else "",
                 f"{usage.peaks['x_p'] * 1e3:.1f}" if usage else "",
-                f"{usage.peaks.get('x_fbact', math.nan) * 1e3:.1f}" if usage else "",
+                number(usage.peaks.get("x_fbact"), ".1f", 1e3) if usage else "",
             )
         )
     if args.plot:

@@ -10,10 +10,17 @@ from pathlib import Path
 from swashlab.design.cli.output import print_json, table
 from swashlab.design.study.schema import Study, load_study
 
+__all__ = ["register"]
+
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``swashlab study`` to the command parsers ``sub``."""
     parser = sub.add_parser("study", help="run, show and report optimisation studies")
-    commands = parser.add_subparsers(dest="study_command", required=True)
+    commands = parser.add_subparsers(
+        dest="study_command",
+        required=True,
+        help="what to do with a study; `swashlab study COMMAND --help` for its arguments",
+    )
     run = commands.add_parser("run", help="run (or resume) a study file")
     run.add_argument("file", help="study file (TOML)")
     run.add_argument(
@@ -31,7 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     report.add_argument(
         "files", nargs="+", help="study file(s); further studies' fronts/designs are overlaid"
     )
-    report.add_argument("--out", default=None, help="report folder (default: <results>/report)")
+    report.add_argument("--out", help="report folder (default: <results>/report)")
     report.set_defaults(run=_report)
 
 

@@ -7,9 +7,13 @@ import os
 from pathlib import Path
 
 from swashlab.design.cli.output import print_json, table
+from swashlab.models.errors import BadInput
+
+__all__ = ["register"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``swashlab sweep`` to the command parsers ``sub``."""
     parser = sub.add_parser(
         "sweep",
         help="robustness sweep of a design over plant-parameter ranges",
@@ -20,7 +24,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--samples",
         type=int,
-        default=None,
         help="override [sweep] samples (sobol, lhs, montecarlo)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -29,7 +32,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--heatmap",
         nargs=3,
         metavar=("METRIC", "PARAM_X", "PARAM_Y"),
-        default=None,
         help="median METRIC per bin over two swept parameters (default x_R.peak_db over the "
         "first two); redrawn from the stored samples when the sweep is unchanged",
     )
@@ -74,31 +76,43 @@ def _overrides(items: list[str]) -> dict[str, float]:
     for item in items:
         name, sep, text = item.partition("=")
         if not sep or not name.strip():
-            raise ValueError(f"--set: expected NAME=VALUE, got {item!r}")
+            raise BadInput(f"--set: expected NAME=VALUE, got {item!r}")
         try:
             out[name.strip()] = float(text)
         except ValueError:
-            raise ValueError(f"--set {name.strip()}: not a number: {text!r}") from None
+            raise BadInput(f"--set {name.strip()}: not a number: {text!r}") from None
     return out
+
+
+def _check_counts(args: argparse.Namespace) -> None:
+    """The count flags against their limits (:mod:`swashlab.design.limits`), before any work."""
+    from swashlab.design.limits import MAX_CHUNK, MAX_SWEEP_SAMPLES, MAX_WORKERS
+
+    bounds = {"threads": MAX_WORKERS, "chunk": MAX_CHUNK, "samples": MAX_SWEEP_SAMPLES}
+    for name, most in bounds.items():
+        value = getattr(args, name)
+        if value is None:
+            continue
+        if value < 1:
+            raise BadInput(f"--{name}: must be a positive integer, got {value}")
+        if value > most:
+            raise BadInput(f"--{name}: at most {most}, got {value}")
 
 
 def _run(args: argparse.Namespace) -> int:
     from swashlab.design.robustness import sweep as sw
 
+    _check_counts(args)
     design = None
     if args.study:
         design = {"study": args.study}
     elif args.table:
         design = {"table": args.table, "row": args.row}
     elif args.row:
-        raise ValueError("--row: only with --table")
+        raise BadInput("--row: only with --table")
     sweep = sw.load_sweep(args.file, design=design, overrides=_overrides(args.set))
     if args.samples is not None:
         sweep = sweep.with_samples(args.samples)
-    for name in ("threads", "chunk"):
-        value = getattr(args, name)
-        if value < 1:
-            raise ValueError(f"--{name}: must be a positive integer, got {value}")
     heatmap = sw.check_heatmap(sweep, args.heatmap) if args.heatmap else None
     stored = sw.load_summary(sweep.results_dir)
     if heatmap is not None and sw.matches(sweep, stored, args.engine):
@@ -122,7 +136,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _print_summary(summary: dict, results: Path) -> None:
-    from swashlab.design.robustness.sweep import format_value, json_number, summary_rows
+    from swashlab.design.robustness.sweep import (
+        format_value,
+        json_number,
+        plot_files,
+        summary_rows,
+    )
 
     s, d, y = summary["sweep"], summary["design"], summary["yield"]
     t = summary["timing"]
@@ -160,5 +179,5 @@ def _print_summary(summary: dict, results: Path) -> None:
         value = format_value(json_number(w["value"]), 6)
         print(f"  {key}: {value} at sample {w['sample']} ({params})")
     print(f"\nresults: {results}")
-    for name in (summary["files"]["samples"], "summary.md", *summary["files"]["plots"].values()):
+    for name in (summary["files"]["samples"], "summary.md", *plot_files(summary)):
         print(f"  {name}")

@@ -29,10 +29,10 @@ import hashlib
 import io
 import json
 import math
-import os
 import re
-import tempfile
+import struct
 import time
+import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,13 +43,21 @@ import scipy.io
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, ValidationError, field_validator
 
 from swashlab.design.analysis.evaluation import Design, Evaluation, evaluate
+from swashlab.design.analysis.registry import REGISTRY
+from swashlab.design.gaintable.record import FORMAT, FORMAT_VERSION, check_record
+from swashlab.design.limits import MAX_SCHEDULE_POINTS, MAX_TABLE_BYTES
 from swashlab.design.loop.controller import (
     ControllerParameters,
     ControllerStructure,
     controller_parameter_info,
 )
 from swashlab.design.optimise.ipopt import BandwidthProblem, IpoptResult, solve_bandwidth
-from swashlab.design.records import from_jsonable, to_jsonable, write_json_atomic
+from swashlab.design.records import (
+    from_jsonable,
+    to_jsonable,
+    write_bytes_atomic,
+    write_json_atomic,
+)
 from swashlab.design.study.run import (
     RESULT_FILE,
     StudyContext,
@@ -60,9 +68,11 @@ from swashlab.design.study.run import (
     provenance,
     screened_starts,
 )
-from swashlab.design.study.schema import METRICS, Study, StudyError, read_toml
-from swashlab.design.study.validation import FieldIssue
+from swashlab.design.study.schema import Study, StudyError, read_toml
+from swashlab.design.study.validation import FieldIssue, bounded
+from swashlab.models.errors import BadInput, MissingFile
 from swashlab.models.parameters import PlantParameters, parameter_info, thesis
+from swashlab.models.reads import unread
 
 __all__ = [
     "EXPORT_FORMATS",
@@ -77,6 +87,7 @@ __all__ = [
     "load_table",
     "reevaluate",
     "resumed_rows",
+    "row_design",
     "run_schedule",
     "table_from_result",
     "write_table",
@@ -86,8 +97,6 @@ TABLE_FILE = "gain-table.json"
 PARTIAL_FILE = "gain-table.partial.json"
 """The rows done so far, rewritten atomically after every operating point, so an interrupted
 ``table run`` resumes at the next point (and gives the same table as an uninterrupted run)."""
-FORMAT = "swashlab-gain-table"
-FORMAT_VERSION = 1
 EXPORT_FORMATS = ("csv", "json", "mat")
 REPRODUCE_RTOL = 1e-9
 """A re-evaluated row must reproduce every stored metric to this relative difference."""
@@ -96,20 +105,6 @@ _PLANT_UNITS = {p.name: p.unit for p in parameter_info()}
 _CONTROLLER_UNITS = {c["name"]: c["unit"] for c in controller_parameter_info()}
 _BOOL_COLUMNS = ("stable", "feasible")
 _TEXT_COLUMNS = ("status",)
-# Metrics every table carries: (column, metric, output); constraint metrics not here are added.
-_BASE_METRICS: tuple[tuple[str, str, str | None], ...] = (
-    ("x_R_bandwidth_hz", "bandwidth_hz", "x_R"),
-    ("x_p_bandwidth_hz", "bandwidth_hz", "x_p"),
-    ("x_R_peak_db", "peak_db", "x_R"),
-    ("x_R_peak_hz", "peak_hz", "x_R"),
-    ("x_p_peak_db", "peak_db", "x_p"),
-    ("x_p_peak_hz", "peak_hz", "x_p"),
-    ("phase_margin_deg", "phase_margin_deg", None),
-    ("gain_margin_db", "gain_margin_db", None),
-    ("sine_flow_l_per_min", "sine_flow_l_per_min", None),
-    ("sine_spool_opening_m", "sine_spool_opening_m", None),
-    ("sine_piston_travel_m", "sine_piston_travel_m", None),
-)
 # CSV header: these sections are written one '# section.key: value' line per entry.
 _FLAT_SECTIONS = ("provenance", "schedule", "structure", "parameters", "controller")
 _HEADER_RE = re.compile(r"#\s*([A-Za-z0-9_]+(?:\.[A-Za-z0-9_]+)?):\s?(.*)")
@@ -127,7 +122,8 @@ class Schedule(BaseModel):
 
     variable: str
     values: Annotated[
-        tuple[Annotated[FiniteFloat, Field(strict=True)], ...], Field(strict=False, min_length=2)
+        tuple[Annotated[FiniteFloat, Field(strict=True)], ...],
+        Field(strict=False, min_length=2, max_length=MAX_SCHEDULE_POINTS),
     ]
     label: str = ""
 
@@ -154,9 +150,11 @@ class Schedule(BaseModel):
 
     @property
     def unit(self) -> str:
+        """The scheduling variable's unit, from the plant datasheet."""
         return _PLANT_UNITS[self.variable]
 
     def to_dict(self) -> dict[str, Any]:
+        """The schedule as recorded in ``gain-table.json``."""
         return {
             "variable": self.variable,
             "unit": self.unit,
@@ -176,6 +174,8 @@ def _schedule_error(source: str, error: Mapping[str, Any]) -> StudyError:
         message = f"unknown key; expected one of {', '.join(Schedule.model_fields)}"
     elif kind == "missing":
         message = "missing"
+    elif kind == "too_long":
+        message = f"at most {ctx['max_length']} operating points, got {ctx['actual_length']}"
     elif kind == "too_short":
         message = f"needs at least {ctx.get('min_length', 2)} operating points, got {text}"
     elif kind in ("float_type", "finite_number", "float_parsing"):
@@ -285,6 +285,9 @@ def _check(study: Study, schedule: Schedule, source: str) -> None:
             "schedule.variable",
             f"{variable} is also set in [model.parameters]; fix it or schedule it, not both",
         )
+    problem = unread(study.model.kind, [variable])
+    if problem is not None:
+        raise StudyError(source, "schedule.variable", f"{variable}: {problem[1]}")
     data = study.to_dict()
     for i, value in enumerate(schedule.values):
         where = f"schedule.values[{i}]"
@@ -341,12 +344,12 @@ def _layout(
                 "log": v.log,
             }
         )
-    metrics = [{"column": c, "metric": m, "output": o} for c, m, o in _BASE_METRICS]
+    metrics = REGISTRY.table_metrics()  # every table's; constraint metrics not there are added
     known = {(m["metric"], m["output"]) for m in metrics}
     constraints, taken = [], set()
     for c in study.constraints:
         if c.metric != "stable" and (c.metric, c.output) not in known:
-            column = f"{c.output}_{c.metric}" if c.output else c.metric
+            column = REGISTRY.column(c.metric, c.output)
             metrics.append({"column": column, "metric": c.metric, "output": c.output})
             known.add((c.metric, c.output))
         column, n = f"margin_{_safe(c.label)}", 2
@@ -361,7 +364,7 @@ def _layout(
                 "output": c.output,
                 "min": c.min,
                 "max": c.max,
-                "unit": "1/s" if c.metric == "stable" else METRICS[c.metric].unit,
+                "unit": REGISTRY["max_real_pole" if c.metric == "stable" else c.metric].unit,
             }
         )
     units: dict[str, str] = {}
@@ -369,7 +372,7 @@ def _layout(
         units[schedule["variable"]] = schedule["unit"]
     units.update({v["column"]: v["unit"] for v in variables})
     units["stable"] = "-"
-    units.update({m["column"]: METRICS[m["metric"]].unit for m in metrics})
+    units.update({m["column"]: REGISTRY[m["metric"]].unit for m in metrics})
     units.update({c["column"]: c["unit"] for c in constraints})
     units.update({"feasible": "-", "status": "-"})
     return {
@@ -416,7 +419,7 @@ def row_design(table: Mapping[str, Any], index: int) -> Design:
     """The design of row ``index`` of a loaded table (see :func:`load_table`)."""
     rows = table["rows"]
     if not -len(rows) <= index < len(rows):
-        raise ValueError(f"row {index}: the table has {len(rows)} rows")
+        raise BadInput(f"row {index}: the table has {len(rows)} rows")
     row = rows[index]
     schedule = table["schedule"]
     value = row[schedule["variable"]] if schedule is not None else None
@@ -676,7 +679,7 @@ def table_from_result(record: Mapping[str, Any], source: str = "<result>") -> di
     """A study's ``result.json`` as a one-row table of its best design (re-evaluated exactly)."""
     best = record.get("best")
     if not best:
-        raise ValueError(f"{source}: the study result has no best design")
+        raise BadInput(f"{source}: the study result has no best design")
     study = Study.from_dict(record["study"], source=source)
     table = _layout(study, None, record["parameters"], record["controller"])
     values = [float(best["variables"][v.parameter]) for v in study.variables]
@@ -701,24 +704,6 @@ def table_from_result(record: Mapping[str, Any], source: str = "<result>") -> di
 # --------------------------------------------------------------------------------------------
 # writing: JSON, CSV, MAT, atomically
 # --------------------------------------------------------------------------------------------
-
-
-def _write_atomic(path: Path, write: Callable[[IO[bytes]], None]) -> None:
-    """``write`` into a temporary file beside ``path``, then rename it over ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _write_json(table: Mapping[str, Any], handle: IO[bytes]) -> None:
@@ -818,15 +803,15 @@ def write_table(path: str | Path, table: Mapping[str, Any], fmt: str | None = No
     path = Path(path)
     fmt = fmt or path.suffix.lstrip(".").lower() or "json"
     if fmt not in _WRITERS:
-        raise ValueError(f"--format: unknown {fmt!r}; expected one of {', '.join(_WRITERS)}")
-    _write_atomic(path, lambda handle: _WRITERS[fmt](table, handle))
+        raise BadInput(f"--format: unknown {fmt!r}; expected one of {', '.join(_WRITERS)}")
+    write_bytes_atomic(path, lambda handle: _WRITERS[fmt](table, handle), sync=True)
     return path
 
 
 def export_table(source: str | Path, fmt: str, out: str | Path | None = None) -> Path:
     """Read a gain table or study result and write it as ``fmt`` (csv, json, mat)."""
     if fmt not in EXPORT_FORMATS:
-        raise ValueError(f"--format: unknown {fmt!r}; expected one of {', '.join(EXPORT_FORMATS)}")
+        raise BadInput(f"--format: unknown {fmt!r}; expected one of {', '.join(EXPORT_FORMATS)}")
     path = _resolve(Path(source))
     table = load_table(path)
     if out is None:
@@ -845,9 +830,9 @@ def _resolve(path: Path) -> Path:
         for name in (TABLE_FILE, RESULT_FILE):
             if (path / name).exists():
                 return path / name
-        raise ValueError(f"{path}: no {TABLE_FILE} or {RESULT_FILE} in this folder")
+        raise MissingFile(str(path), "", f"no {TABLE_FILE} or {RESULT_FILE} in this folder")
     if not path.exists():
-        raise ValueError(f"{path}: no such file")
+        raise MissingFile(str(path), "", "no such file")
     return path
 
 
@@ -862,7 +847,9 @@ def _typed(column: str, value: Any) -> Any:
 
 
 def _checked(table: dict, path: Path) -> dict:
-    """Rows typed per column, and the keys every table has."""
+    """Rows typed per column, and the keys every table has (then :func:`check_record`)."""
+    if not isinstance(table, Mapping):
+        check_record(table, str(path))
     missing = [
         k
         for k in ("schedule", "model", "structure", "parameters", "controller", "study", "rows")
@@ -870,17 +857,18 @@ def _checked(table: dict, path: Path) -> dict:
     ]
     if table.get("format") != FORMAT or missing:
         what = f"missing {', '.join(missing)}" if missing else f"format {table.get('format')!r}"
-        raise ValueError(f"{path}: not a swashlab gain table ({what})")
+        raise BadInput(f"{path}: not a swashlab gain table ({what})")
+    check_record(table, str(path))
     columns = table["columns"]
     rows = []
     for i, row in enumerate(table["rows"]):
         absent = [c for c in columns if c not in row]
         if absent:
-            raise ValueError(f"{path}: row {i}: missing column {absent[0]}")
+            raise BadInput(f"{path}: row {i}: missing column {absent[0]}")
         try:
             rows.append({c: _typed(c, row[c]) for c in columns})
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"{path}: row {i}: {exc}") from None
+            raise BadInput(f"{path}: row {i}: {exc}") from None
     table["rows"] = rows
     return table
 
@@ -909,15 +897,15 @@ def _read_csv(path: Path) -> dict:
             body.append(line)
     rows = list(csv.reader(body))
     if len(rows) < 2:
-        raise ValueError(f"{path}: not a swashlab gain table (no column names and units rows)")
+        raise BadInput(f"{path}: not a swashlab gain table (no column names and units rows)")
     columns, units = rows[0], rows[1]
     if len(units) != len(columns):
-        raise ValueError(f"{path}: the units row has {len(units)} cells for {len(columns)} columns")
+        raise BadInput(f"{path}: the units row has {len(units)} cells for {len(columns)} columns")
     table["columns"], table["units"] = columns, dict(zip(columns, units, strict=True))
     data = []
     for i, cells in enumerate(rows[2:]):
         if len(cells) != len(columns):
-            raise ValueError(f"{path}: row {i}: {len(cells)} cells for {len(columns)} columns")
+            raise BadInput(f"{path}: row {i}: {len(cells)} cells for {len(columns)} columns")
         data.append(dict(zip(columns, cells, strict=True)))
     table["rows"] = data
     return _checked(table, path)
@@ -926,7 +914,7 @@ def _read_csv(path: Path) -> dict:
 def _read_mat(path: Path) -> dict:
     data = scipy.io.loadmat(path, simplify_cells=True)
     if "record_json" not in data or "gain_table" not in data:
-        raise ValueError(f"{path}: not a swashlab gain table (no record_json / gain_table)")
+        raise BadInput(f"{path}: not a swashlab gain table (no record_json / gain_table)")
     table = json.loads(str(data["record_json"]))
     vectors = data["gain_table"]
     columns = table.get("columns", [])
@@ -950,12 +938,34 @@ def load_table(path: str | Path) -> dict:
     suffix = path.suffix.lower()
     readers = {".json": _read_json, ".csv": _read_csv, ".mat": _read_mat}
     if suffix not in readers:
-        raise ValueError(f"{path}: unknown table format {suffix!r}; expected .csv, .json or .mat")
+        raise BadInput(f"{path}: unknown table format {suffix!r}; expected .csv, .json or .mat")
+    size = path.stat().st_size
+    if size > MAX_TABLE_BYTES:
+        raise BadInput(f"{path}: {size} bytes; a gain table may be at most {MAX_TABLE_BYTES}")
     try:
         return readers[suffix](path)
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
-        problem = f"{type(exc).__name__}: {exc}"
-        raise ValueError(f"{path}: not a swashlab gain table ({problem})") from None
+    except BadInput:
+        raise
+    except _PARSER_ERRORS as exc:  # what the file's parsers raise on a broken file
+        problem = bounded(f"{type(exc).__name__}: {exc}")
+        raise BadInput(f"{path}: not a swashlab gain table ({problem})") from None
+    except RecursionError:
+        raise BadInput(f"{path}: not a swashlab gain table (nested too deep)") from None
+
+
+_PARSER_ERRORS = (
+    ValueError,
+    KeyError,
+    TypeError,
+    IndexError,
+    AttributeError,
+    OverflowError,
+    EOFError,
+    OSError,
+    struct.error,
+    zlib.error,
+    scipy.io.matlab.MatReadError,
+)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1015,11 +1025,11 @@ def interpolate(table: Mapping[str, Any], at: float) -> dict:
     """Evaluate the design linearly interpolated (per design variable) at ``variable = at``."""
     schedule = table["schedule"]
     if schedule is None:
-        raise ValueError("--at: the table is not scheduled (one design); nothing to interpolate")
+        raise BadInput("--at: the table is not scheduled (one design); nothing to interpolate")
     variable = schedule["variable"]
     grid = [row[variable] for row in table["rows"]]
     if not math.isfinite(at) or not grid[0] <= at <= grid[-1]:
-        raise ValueError(
+        raise BadInput(
             f"--at {at!r}: outside the table's {variable} grid [{grid[0]!r}, {grid[-1]!r}] "
             "(the table does not extrapolate)"
         )
@@ -1031,7 +1041,7 @@ def interpolate(table: Mapping[str, Any], at: float) -> dict:
     try:
         ev, feasible, checks = _evaluate_row(table, at, values)
     except (ValueError, StudyError) as exc:
-        raise ValueError(f"--at {at!r}: {exc}") from None
+        raise BadInput(f"--at {at!r}: {exc}") from None
     for check in checks:
         check["margin"] = _margin(ev, check)
     return {

@@ -29,17 +29,15 @@ import casadi as ca
 
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
 from swashlab.models import Signal, SymbolicSystem, build
+from swashlab.models.errors import BadInput
 from swashlab.models.parameters import PlantParameters
 from swashlab.models.plants import PlantKind
+from swashlab.models.units import POSITION_SCALE, PRESSURE_SCALE, VELOCITY_SCALE
 
 __all__ = ["MECHANICAL_ONLY", "controlled_linear_model", "controlled_system"]
 
 MECHANICAL_ONLY = ControllerStructure()
 """The original FCA: lever and layshaft, no electrical blocks."""
-
-POSITION_SCALE = 1e-2
-VELOCITY_SCALE = 1e-1
-PRESSURE_SCALE = 1e7
 
 
 class _States:
@@ -90,7 +88,7 @@ def controlled_system(
     if rotor_x is None and (
         structure.feedback_actuator != "none" or structure.rotor_velocity_feedback
     ):
-        raise ValueError(f"structure: {kind} has no rotor mass to feed back")
+        raise BadInput(f"structure: {kind} has no rotor mass to feed back")
     n_plant = len(PlantParameters.names())
     q_sym = sym.sym("q", len(ControllerParameters.names()))
     q = {name: q_sym[i] for i, name in enumerate(ControllerParameters.names())}

@@ -17,10 +17,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, get_args
+
+from swashlab.models.errors import BadInput
+from swashlab.models.parameters import ParameterSet
 
 __all__ = [
     "DESIGN_ALIASES",
+    "FEEDBACK_ACTUATORS",
+    "SCA_LAWS",
     "ControllerParameters",
     "ControllerStructure",
     "controller_parameter_info",
@@ -39,6 +44,10 @@ DESIGN_ALIASES = {
 
 ScaLaw = Literal["none", "P", "PI", "PID"]
 FeedbackActuator = Literal["none", "servo", "ideal"]
+SCA_LAWS: tuple[str, ...] = get_args(ScaLaw)
+"""The SCA control laws a structure may name."""
+FEEDBACK_ACTUATORS: tuple[str, ...] = get_args(FeedbackActuator)
+"""The rotor-feedback actuators a structure may name."""
 
 
 @dataclass(frozen=True)
@@ -60,10 +69,10 @@ class ControllerStructure:
     """Second-order shaping filter on the pilot command."""
 
     def __post_init__(self) -> None:
-        if self.sca not in ("none", "P", "PI", "PID"):
-            raise ValueError(f"structure sca: unknown {self.sca!r}; expected none, P, PI or PID")
-        if self.feedback_actuator not in ("none", "servo", "ideal"):
-            raise ValueError(
+        if self.sca not in SCA_LAWS:
+            raise BadInput(f"structure sca: unknown {self.sca!r}; expected none, P, PI or PID")
+        if self.feedback_actuator not in FEEDBACK_ACTUATORS:
+            raise BadInput(
                 f"structure feedback_actuator: unknown {self.feedback_actuator!r}; "
                 "expected none, servo or ideal"
             )
@@ -74,7 +83,7 @@ class ControllerStructure:
             "prefilter",
         ):
             if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"structure {name}: must be true or false")
+                raise BadInput(f"structure {name}: must be true or false")
 
     @property
     def has_sca_actuator(self) -> bool:
@@ -83,6 +92,7 @@ class ControllerStructure:
 
     @property
     def key(self) -> str:
+        """A short text naming the structure (``sca=PI,fb=servo``...), for records and keys."""
         parts = [f"sca={self.sca}", f"fb={self.feedback_actuator}"]
         parts += [
             n
@@ -102,8 +112,10 @@ def _c(unit: str, meaning: str, source: str, *, sign: str = "any") -> Any:
 
 
 @dataclass(frozen=True)
-class ControllerParameters:
+class ControllerParameters(ParameterSet):
     """Values of the control blocks (SI units). Unused blocks ignore their values."""
+
+    UNKNOWN = "unknown controller parameter name"
 
     sca_kp: float = _c("m/m", "SCA proportional gain K_P on the position error", "design")
     sca_ki: float = _c("1/s", "SCA integral gain K_I", "design")
@@ -154,17 +166,13 @@ class ControllerParameters:
         for info in controller_parameter_info():
             value = getattr(self, info["name"])
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ValueError(f"parameter {info['name']}: must be a number, got {value!r}")
+                raise BadInput(f"parameter {info['name']}: must be a number, got {value!r}")
             if not math.isfinite(value):
-                raise ValueError(f"parameter {info['name']}: must be finite, got {value!r}")
+                raise BadInput(f"parameter {info['name']}: must be finite, got {value!r}")
             if info["sign"] == "positive" and value <= 0:
-                raise ValueError(f"parameter {info['name']}: must be > 0, got {value!r}")
+                raise BadInput(f"parameter {info['name']}: must be > 0, got {value!r}")
             if info["sign"] == "nonneg" and value < 0:
-                raise ValueError(f"parameter {info['name']}: must be >= 0, got {value!r}")
-
-    @classmethod
-    def names(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in dataclasses.fields(cls))
+                raise BadInput(f"parameter {info['name']}: must be >= 0, got {value!r}")
 
     @classmethod
     def default(cls, **overrides: float) -> ControllerParameters:
@@ -185,23 +193,9 @@ class ControllerParameters:
             "stability_linkage_ratio": 1.0,
             "derivative_filter_time": 1e-3,
         }
-        unknown = sorted(set(overrides) - set(values))
-        if unknown:
-            raise ValueError(f"parameter {unknown[0]}: unknown controller parameter name")
+        cls.check_names(overrides)
         values.update({k: float(v) for k, v in overrides.items()})
         return cls(**values)
-
-    def replace(self, **changes: float) -> ControllerParameters:
-        unknown = sorted(set(changes) - set(self.names()))
-        if unknown:
-            raise ValueError(f"parameter {unknown[0]}: unknown controller parameter name")
-        return dataclasses.replace(self, **{k: float(v) for k, v in changes.items()})
-
-    def as_dict(self) -> dict[str, float]:
-        return {n: getattr(self, n) for n in self.names()}
-
-    def vector(self) -> list[float]:
-        return [getattr(self, n) for n in self.names()]
 
 
 def controller_parameter_info() -> tuple[dict[str, str], ...]:

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from swashlab.design.analysis.evaluation import Design, Evaluation, evaluate
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
+from swashlab.design.loop.design import Design
 from swashlab.models import PlantParameters
 from swashlab.models.plants import PlantKind
 
-__all__ = ["FEEDBACK_RATIOS", "SCA_VARIANTS", "Strategy", "evaluate_strategies", "strategies"]
+__all__ = ["FEEDBACK_RATIOS", "SCA_VARIANTS", "Strategy", "strategies"]
 
 FEEDBACK_RATIOS: dict[str, float] = {
     "no control": 0.0,
@@ -33,6 +33,8 @@ SCA_VARIANTS: dict[str, dict[str, float]] = {
 
 @dataclass(frozen=True)
 class Strategy:
+    """One row of table 4.1: its name, SCA variant, f2/f1 and the design it stands for."""
+
     name: str
     sca: str
     f2_f1: float
@@ -57,7 +59,3 @@ def strategies(
             q = base.replace(f2_f1=ratio, **gains)
             out.append(Strategy(name, sca, ratio, Design(kind, params, structure, q)))
     return out
-
-
-def evaluate_strategies(items: list[Strategy]) -> list[tuple[Strategy, Evaluation]]:
-    return [(s, evaluate(s.design)) for s in items]

@@ -34,17 +34,34 @@ from scipy.stats import qmc
 
 from swashlab.design.analysis.evaluation import Design, Evaluation, evaluate
 from swashlab.design.analysis.symbolic import SymbolicDesign
+from swashlab.design.analysis.threads import one_blas_thread
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
+from swashlab.design.optimise.base import (
+    Candidates,
+    Optimiser,
+    OptimiserResult,
+    Outcome,
+    Run,
+    best_feasible,
+)
+from swashlab.design.optimise.search import screen
 from swashlab.models import PlantParameters
+from swashlab.models.units import M3_PER_S_TO_L_PER_MIN
 
 __all__ = [
+    "IPOPT_SOLVED",
     "BandwidthProblem",
+    "IpoptMultiStart",
     "IpoptResult",
     "IpoptStart",
     "MultiModelResult",
     "solve_bandwidth",
     "solve_multi_model",
+    "start_record",
 ]
+
+IPOPT_SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+"""IPOPT's return statuses of a converged run."""
 
 PEAK_BACKOFF_DB = 0.05
 """The grid can miss the true maximum between points by up to ~0.02 dB for the damping ratios
@@ -77,6 +94,7 @@ class BandwidthProblem:
     """Grid [Hz] of the disk (phase-margin) condition on the loop broken at the valve."""
 
     def design(self, z: Sequence[float], sym: SymbolicDesign) -> Design:
+        """The design at IPOPT's variables ``z``."""
         p, q = sym.values(z)
         return Design(self.kind, p, self.structure, q)
 
@@ -98,11 +116,14 @@ class IpoptStart:
 
 @dataclass(frozen=True)
 class IpoptResult:
+    """Every start of a multi-start IPOPT run, and the time to build the problem [s]."""
+
     starts: tuple[IpoptStart, ...]
     build_seconds: float
 
     @property
     def best(self) -> IpoptStart | None:
+        """The successful start of highest bandwidth, or None."""
         ok = [s for s in self.starts if s.success]
         return max(ok, key=lambda s: s.bandwidth_hz) if ok else None
 
@@ -145,7 +166,7 @@ def _sample_constraints(sym: SymbolicDesign, problem: BandwidthProblem, w_b, w_u
     amp = problem.usage_amplitude_m
     for signal, limit, scale in (
         ("x_v", problem.sine_spool_max_m, 1.0),
-        ("Q_L", problem.sine_flow_max_l_per_min, 6e4),
+        ("Q_L", problem.sine_flow_max_l_per_min, M3_PER_S_TO_L_PER_MIN),
         ("x_p", problem.sine_travel_max_m, 1.0),
     ):
         if limit is not None:
@@ -243,6 +264,7 @@ class _Formulation:
         return x[: len(u0)], float(x[len(u0)]), stats
 
 
+@one_blas_thread
 def solve_bandwidth(
     problem: BandwidthProblem,
     *,
@@ -290,7 +312,7 @@ def solve_bandwidth(
         z = lo + np.clip(u, 0.0, 1.0) * (hi - lo)  # IPOPT relaxes bounds by ~1e-8
         exact = evaluate(problem.design(z, form.sym))
         status = str(stats.get("return_status", "unknown"))
-        solved = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        solved = status in IPOPT_SOLVED
         reason = ""
         bw = math.nan
         if not exact.stable:
@@ -334,6 +356,7 @@ class MultiModelResult:
     build_seconds: float
 
 
+@one_blas_thread
 def solve_multi_model(
     problem: BandwidthProblem,
     samples: Sequence[PlantParameters],
@@ -358,9 +381,74 @@ def solve_multi_model(
     return MultiModelResult(
         design=tuple(lo + np.clip(u, 0.0, 1.0) * (hi - lo)),
         status=status,
-        success=status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
+        success=status in IPOPT_SOLVED,
         iterations=int(stats.get("iter_count", 0)),
         seconds=time.perf_counter() - started,
         worst_bandwidth_hz=t * F_REF_HZ,
         build_seconds=form.build_seconds,
     )
+
+
+def start_record(variables: Sequence[str], start: IpoptStart) -> dict:
+    """One IPOPT start as a lab-record entry."""
+    return {
+        "start": dict(zip(variables, start.start, strict=True)),
+        "design": dict(zip(variables, start.design, strict=True)),
+        "status": start.status,
+        "success": start.success,
+        "iterations": start.iterations,
+        "seconds": start.seconds,
+        "bandwidth_hz": start.bandwidth_hz,
+        "reason": start.reason,
+    }
+
+
+class IpoptMultiStart(Optimiser):
+    """``ipopt``: multi-start IPOPT on the problem's smooth form.
+
+    Half the start budget (rounded up) goes to the problem's starts, the rest to the best points
+    of a batched Sobol screen (:func:`~swashlab.design.optimise.search.screen`). The candidates
+    are the end points stable in the exact check, highest bandwidth first.
+    """
+
+    def solve(self, run: Run) -> OptimiserResult:
+        problem, budget, seed = run.problem, run.budget, run.seed
+        if problem.smooth is None:
+            raise ValueError("ipopt needs the problem's smooth form")
+        started = time.perf_counter()
+        given = [list(s) for s in problem.starts[: (budget.starts + 1) // 2]]
+        given += screen(problem, budget.starts - len(given), seed)
+        result = solve_bandwidth(
+            problem.smooth, starts=given, n_random=0, seed=seed, max_iter=budget.max_iter
+        )
+        record = {
+            "method": "ipopt",
+            "build_seconds": result.build_seconds,
+            "starts": [start_record(problem.names, s) for s in result.starts],
+        }
+        ok = sorted(
+            (s for s in result.starts if s.evaluation is not None and s.evaluation.stable),
+            key=lambda s: -s.bandwidth_hz if math.isfinite(s.bandwidth_hz) else math.inf,
+        )
+        if run.progress:
+            run.progress(len(result.starts), len(result.starts), None)
+        designs = tuple(tuple(s.design) for s in ok)
+        solved = result.best
+        if solved is not None:
+            outcome = Outcome.CONVERGED
+            count = sum(s.success for s in result.starts)
+            text = f"{solved.status} ({count} of {len(result.starts)} starts)"
+        else:
+            limited = any(s.status == "Maximum_Iterations_Exceeded" for s in result.starts)
+            outcome = Outcome.BUDGET_EXHAUSTED if limited else Outcome.FAILED
+            reasons = dict.fromkeys(s.reason or s.status for s in result.starts)
+            text = "no start succeeded: " + "; ".join(reasons)
+        return OptimiserResult(
+            candidates=(Candidates("ipopt", designs),),
+            best=best_feasible(problem, designs),
+            outcome=outcome,
+            solver_status=text,
+            resumed=False,
+            seconds=time.perf_counter() - started,
+            record={"ipopt": record},
+        )

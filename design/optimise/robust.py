@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
 import warnings
 from collections.abc import Sequence
 from typing import Literal
@@ -30,12 +31,14 @@ from scipy.optimize import brentq
 from scipy.stats import qmc
 
 from swashlab.design.analysis.batch import BatchEvaluator
-from swashlab.design.optimise.ipopt import BandwidthProblem, solve_multi_model
-from swashlab.design.optimise.search import ConstraintSpec, ObjectiveSpec
+from swashlab.design.optimise import base
+from swashlab.design.optimise.base import ConstraintSpec, ObjectiveSpec
+from swashlab.design.optimise.ipopt import IPOPT_SOLVED, BandwidthProblem, solve_multi_model
 from swashlab.models import PlantParameters
 
 __all__ = [
     "RobustEvaluator",
+    "RobustExchange",
     "UsageAt",
     "exchange_ipopt",
     "sample_set",
@@ -247,8 +250,58 @@ def exchange_ipopt(
         "design": design.tolist(),
         "rounds": rounds,
         "success": bool(
-            rounds
-            and rounds[-1]["violated_samples"] == 0
-            and rounds[-1]["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+            rounds and rounds[-1]["violated_samples"] == 0 and rounds[-1]["status"] in IPOPT_SOLVED
         ),
     }
+
+
+class RobustExchange(base.Optimiser):
+    """The robust polish: :func:`exchange_ipopt` from the problem's first start, kept when it
+    raises the worst case of the first objective over the samples (else the start is kept).
+
+    The problem's evaluator is a :class:`RobustEvaluator` over plants varying
+    ``problem.sample_names``; ``problem.smooth`` is the nominal smooth form.
+    """
+
+    def solve(self, run: base.Run) -> base.OptimiserResult:
+        problem = run.problem
+        robust = problem.evaluator
+        if problem.smooth is None or not isinstance(robust, RobustEvaluator):
+            raise ValueError("the robust exchange needs a robust problem with its smooth form")
+        started = time.perf_counter()
+        key = problem.objectives[0].key
+        start = list(problem.starts[0])
+        exchange = exchange_ipopt(
+            problem.smooth,
+            robust,
+            problem.sample_names,
+            start,
+            problem.constraints,
+            key,
+            max_iter=run.budget.max_iter,
+        )
+        chosen = start
+        polished = exchange["design"]
+        if worst_case(robust, polished, key)["value"] > worst_case(robust, start, key)["value"]:
+            chosen = polished
+        rounds = exchange["rounds"]
+        last = rounds[-1] if rounds else {"status": "not run", "violated_samples": -1}
+        if exchange["success"]:
+            outcome = base.Outcome.CONVERGED
+        elif len(rounds) == EXCHANGE_ROUNDS:
+            outcome = base.Outcome.BUDGET_EXHAUSTED
+        else:
+            outcome = base.Outcome.FAILED
+        design = tuple(float(x) for x in chosen)
+        return base.OptimiserResult(
+            candidates=(base.Candidates("robust exchange", (design,)),),
+            best=base.best_feasible(problem, [design]),
+            outcome=outcome,
+            solver_status=(
+                f"{last['status']} after {len(rounds)} rounds, {last['violated_samples']} of "
+                f"{robust.samples.shape[0]} samples violated"
+            ),
+            resumed=False,
+            seconds=time.perf_counter() - started,
+            record={"ipopt_exchange": exchange},
+        )

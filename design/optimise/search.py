@@ -5,84 +5,56 @@ BatchEvaluator` and told back; constraints reach the samplers through ``constrai
 (values ≤ 0 are feasible). Results persist in an Optuna storage: by default a journal file in
 the study's results folder (no server; measured here at 3–30 ms a trial against 70–150 ms for
 SQLite), or any SQLAlchemy URL. Running a study again resumes it: completed trials are kept,
-trials left RUNNING by a killed process are marked FAIL, and the budget counts completed trials.
+trials left RUNNING by a killed process are marked FAIL, and the budget counts completed trials;
+the sampler's random state is stored after every batch, so a run stopped between two batches
+and resumed draws what the run never stopped draws (:class:`OptunaSearch` is the back end).
 """
 
 from __future__ import annotations
 
+import base64
 import math
+import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import optuna
 from optuna.trial import TrialState
+from scipy.stats import qmc
 
-from swashlab.design.analysis.batch import BatchEvaluator
+from swashlab.design.optimise.base import (
+    UNSTABLE_PENALTY,
+    Candidates,
+    ConstraintSpec,
+    Evaluator,
+    ObjectiveSpec,
+    Optimiser,
+    OptimiserResult,
+    Outcome,
+    Problem,
+    Run,
+    VariableSpec,
+    constraint_matrix,
+)
+from swashlab.models import errors
 
 __all__ = [
+    "UNSTABLE_PENALTY",
     "ConstraintSpec",
     "ObjectiveSpec",
+    "OptunaSearch",
     "PlanChanged",
     "VariableSpec",
     "constraint_matrix",
     "feasible_trials",
     "open_storage",
     "run_optuna",
+    "screen",
 ]
 
-UNSTABLE_PENALTY = 1e3
-
-
-@dataclass(frozen=True)
-class VariableSpec:
-    name: str
-    low: float
-    high: float
-    log: bool = False
-
-    def distribution(self) -> optuna.distributions.FloatDistribution:
-        return optuna.distributions.FloatDistribution(self.low, self.high, log=self.log)
-
-
-@dataclass(frozen=True)
-class ObjectiveSpec:
-    """``key`` names a batch-evaluation array, e.g. ``x_R.bandwidth_hz``."""
-
-    key: str
-    direction: str  # "maximize" | "minimize"
-
-    def worst(self) -> float:
-        """The value an unstable design gets: no bandwidth, an enormous peak."""
-        return 0.0 if self.direction == "maximize" else UNSTABLE_PENALTY
-
-
-@dataclass(frozen=True)
-class ConstraintSpec:
-    key: str
-    min: float | None = None
-    max: float | None = None
-
-    def violation(self, values: np.ndarray) -> np.ndarray:
-        """≤ 0 when satisfied, relative to the bound's size; nan (no value) is a violation."""
-        out = np.full(values.shape, -np.inf)
-        with np.errstate(invalid="ignore"):
-            if self.max is not None:
-                out = np.maximum(out, (values - self.max) / max(abs(self.max), 1e-12))
-            if self.min is not None:
-                out = np.maximum(out, (self.min - values) / max(abs(self.min), 1e-12))
-        return np.nan_to_num(out, nan=UNSTABLE_PENALTY, posinf=UNSTABLE_PENALTY, neginf=-1.0)
-
-
-def constraint_matrix(out: dict[str, np.ndarray], constraints: Sequence[ConstraintSpec]):
-    """(N, 1 + m) violations: stability first (max real pole), then each constraint."""
-    stable = out["stable"]
-    columns = [np.where(stable, -1.0, 1.0 + np.maximum(out["max_real_pole"], 0.0))]
-    for c in constraints:
-        columns.append(np.where(stable, c.violation(out[c.key]), UNSTABLE_PENALTY))
-    return np.column_stack(columns)
+SCREEN_SAMPLES = 4096
 
 
 def open_storage(storage: str, results_dir: Path):
@@ -110,7 +82,7 @@ def _sampler(name: str, seed: int):
         return optuna.samplers.NSGAIISampler(
             seed=seed, constraints_func=_constraints_from_attrs, population_size=64
         )
-    raise ValueError(f"optimizer.method: unknown {name!r}")
+    raise errors.BadInput(f"optimizer.method: unknown {name!r}")
 
 
 def _fail_stale_trials(study: optuna.Study) -> int:
@@ -120,7 +92,7 @@ def _fail_stale_trials(study: optuna.Study) -> int:
     return len(stale)
 
 
-class PlanChanged(ValueError):
+class PlanChanged(errors.PlanChanged):
     """The stored trials were made for another problem; ``changed`` names its parts."""
 
     def __init__(self, changed: Sequence[str]) -> None:
@@ -128,6 +100,40 @@ class PlanChanged(ValueError):
         super().__init__(
             f"the stored trials were made for a different problem ({', '.join(changed)} changed)"
         )
+
+
+RANDOM_STATE_ATTR = "sampler_random_state"
+
+
+def _random_states(sampler: optuna.samplers.BaseSampler) -> list[np.random.RandomState]:
+    """The sampler's random generators (its own, then its random fallback's)."""
+    found = []
+    for owner in (sampler, getattr(sampler, "_random_sampler", None)):
+        lazy = getattr(owner, "_rng", None)
+        if lazy is not None:
+            found.append(lazy.rng)
+    return found
+
+
+def _save_random_state(study: optuna.Study) -> None:
+    """Store the sampler's generators after a batch, so a resumed run draws what this run
+    would have drawn next (a fresh sampler would start its sequence again)."""
+    states = []
+    for rng in _random_states(study.sampler):
+        kind, keys, pos, has_gauss, gauss = rng.get_state(legacy=True)
+        packed = base64.b64encode(np.asarray(keys, "<u4").tobytes()).decode("ascii")
+        states.append([kind, packed, int(pos), int(has_gauss), float(gauss)])
+    study.set_user_attr(RANDOM_STATE_ATTR, states)
+
+
+def _restore_random_state(study: optuna.Study) -> None:
+    stored = study.user_attrs.get(RANDOM_STATE_ATTR)
+    rngs = _random_states(study.sampler)
+    if not stored or len(stored) != len(rngs):
+        return
+    for rng, (kind, packed, pos, has_gauss, gauss) in zip(rngs, stored, strict=True):
+        keys = np.frombuffer(base64.b64decode(packed), "<u4").astype(np.uint32)
+        rng.set_state((kind, keys, pos, has_gauss, gauss))
 
 
 def _check_plan(storage, study_name: str, plan: dict[str, str]) -> None:
@@ -146,7 +152,7 @@ def _check_plan(storage, study_name: str, plan: dict[str, str]) -> None:
 
 
 def run_optuna(
-    evaluator: BatchEvaluator,
+    evaluator: Evaluator,
     variables: Sequence[VariableSpec],
     objectives: Sequence[ObjectiveSpec],
     constraints: Sequence[ConstraintSpec],
@@ -179,6 +185,7 @@ def run_optuna(
     if plan is not None and "plan" not in study.user_attrs:
         study.set_user_attr("plan", dict(plan))
     _fail_stale_trials(study)
+    _restore_random_state(study)
     distributions = {v.name: v.distribution() for v in variables}
     names = [v.name for v in variables]
     done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
@@ -204,6 +211,7 @@ def run_optuna(
                     study.tell(trial, state=TrialState.FAIL)
             raise
         done += len(batch)
+        _save_random_state(study)
         if progress:
             progress(done, trials, study)
     return study
@@ -216,3 +224,124 @@ def feasible_trials(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:
         for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
         if all(c <= 0 for c in t.user_attrs.get("constraints", [1.0]))
     ]
+
+
+def _completed_trials(storage, study_name: str) -> int:
+    try:
+        study_id = storage.get_study_id_from_name(study_name)
+    except KeyError:
+        return 0
+    return len(storage.get_all_trials(study_id, deepcopy=False, states=(TrialState.COMPLETE,)))
+
+
+class OptunaSearch(Optimiser):
+    """``optuna-tpe`` / ``optuna-nsga2``: batched Optuna search in a :class:`Store`, resumable.
+
+    The candidates: with one objective, the feasible trials best first (or, when none is
+    feasible, all completed trials least violated first); with several, the Pareto front (its
+    feasible part when it has one).
+    """
+
+    def __init__(self, method: str) -> None:
+        self.method = method
+
+    def solve(self, run: Run) -> OptimiserResult:
+        problem, budget, store = run.problem, run.budget, run.store
+        if store is None:
+            raise ValueError(f"{self.method} needs a store")
+        resumed = _completed_trials(store.storage, store.study_name) > 0
+        started = time.perf_counter()
+        study = run_optuna(
+            problem.evaluator,
+            problem.variables,
+            problem.objectives,
+            problem.constraints,
+            storage=store.storage,
+            study_name=store.study_name,
+            method=self.method,
+            seed=run.seed,
+            trials=budget.trials,
+            batch_size=budget.batch_size,
+            progress=run.progress,
+            plan=store.plan,
+        )
+        seconds = time.perf_counter() - started
+        trials = study.get_trials(deepcopy=False)
+        complete = [t for t in trials if t.state.name == "COMPLETE"]
+        feasible = feasible_trials(study)
+        names = problem.names
+        record: dict = {
+            "method": self.method,
+            "trials_complete": len(complete),
+            "trials_feasible": len(feasible),
+            "trials_failed": sum(t.state.name == "FAIL" for t in trials),
+            "seconds": seconds,
+            "storage": store.where,
+        }
+        if len(problem.objectives) == 1:
+            sign = 1.0 if problem.objectives[0].direction == "maximize" else -1.0
+            ranked = sorted(feasible, key=lambda t: -sign * t.values[0])
+            if not ranked:  # least violated first
+                ranked = sorted(complete, key=lambda t: max(t.user_attrs["constraints"]))
+            history, best = [], -math.inf
+            for t in sorted(complete, key=lambda t: t.number):
+                if t in feasible or all(c <= 0 for c in t.user_attrs["constraints"]):
+                    best = max(best, sign * t.values[0])
+                history.append([t.number, sign * best if math.isfinite(best) else None])
+            record["history"] = history
+            chosen = ranked
+        else:
+            front = [t for t in study.best_trials if t in feasible] or study.best_trials
+            record["pareto"] = [
+                {
+                    "variables": {n: t.params[n] for n in names},
+                    "objectives": list(t.values),
+                    "feasible": t in feasible,
+                }
+                for t in front
+            ]
+            record["all_trials"] = [
+                {"objectives": list(t.values), "feasible": t in feasible} for t in complete
+            ]
+            chosen = front
+        designs = tuple(tuple(float(t.params[n]) for n in names) for t in chosen)
+        best_design = designs[0] if feasible and designs else None
+        outcome = Outcome.BUDGET_EXHAUSTED if complete else Outcome.FAILED
+        return OptimiserResult(
+            candidates=(Candidates("optuna", designs),),
+            best=best_design,
+            outcome=outcome,
+            solver_status=(
+                f"{len(complete)} trials complete, {len(feasible)} feasible, "
+                f"{record['trials_failed']} failed"
+            ),
+            resumed=resumed,
+            seconds=seconds,
+            record={"optuna": record},
+        )
+
+
+def screen(
+    problem: Problem, count: int, seed: int, *, samples: int = SCREEN_SAMPLES
+) -> list[list[float]]:
+    """The best ``count`` of a batched Sobol screen of the box: least violated, then best in
+    the first objective (uniform in log for the log variables).
+
+    The feasible set can be a thin sliver of the box (the thesis's structure under a 1 dB rotor
+    peak), which neither a few random IPOPT starts nor a short Optuna run reliably hits; a
+    4096-point batched screen costs about a second.
+    """
+    if count <= 0:
+        return []
+    low, high = problem.bounds
+    logs = np.array([v.log for v in problem.variables])
+    u = qmc.Sobol(len(low), scramble=True, seed=seed).random(samples)
+    safe_low, safe_high = np.where(logs, low, 1.0), np.where(logs, high, 1.0)
+    log_values = np.exp(np.log(safe_low) + u * (np.log(safe_high) - np.log(safe_low)))
+    values = np.where(logs, log_values, low + u * (high - low))
+    out = problem.evaluator.evaluate(values)
+    violation = np.clip(constraint_matrix(out, problem.constraints), 0.0, None).sum(axis=1)
+    sign = 1.0 if problem.objectives[0].direction == "maximize" else -1.0
+    objective = np.nan_to_num(sign * out[problem.objectives[0].key], nan=-np.inf)
+    order = np.lexsort((-objective, violation))
+    return [list(values[i]) for i in order[:count]]

@@ -7,12 +7,12 @@ thesis-strategy rows: every verdict is derived from the numbers.
 
 One module per job: :mod:`.document` (blocks rendered to Markdown and HTML), :mod:`.reading`
 (record values), :mod:`.designs` (the compared designs), :mod:`.figures`, the sections
-(:mod:`.sections`, :mod:`.comparison`, :mod:`.robustness`, :mod:`.claims`) and
-:mod:`.writer` (the folder, written atomically).
+(:mod:`.sections`, :mod:`.comparison`, :mod:`.robustness`, :mod:`.claims`), :mod:`.bode` (the
+Bode overlay figure) and :mod:`.writer` (the folder, written atomically). It reads the records of
+every stage before it and sits just before :mod:`swashlab.design.cli`.
 """
 
-from swashlab.design.report.claims import THESIS_CLAIMS, thesis_claims
-from swashlab.design.report.writer import REPORT_FILES, write_report
+from swashlab.design.lazy import lazy_exports
 
 __all__ = [
     "REPORT_FILES",
@@ -20,3 +20,13 @@ __all__ = [
     "thesis_claims",
     "write_report",
 ]
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "THESIS_CLAIMS": ".claims",
+        "thesis_claims": ".claims",
+        "REPORT_FILES": ".writer",
+        "write_report": ".writer",
+    },
+)

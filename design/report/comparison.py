@@ -6,6 +6,7 @@ hardware limits); the same numbers are returned as the ``comparison`` rows of ``
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 from swashlab.design.report.designs import Entry
@@ -64,6 +65,8 @@ def metrics_section(
             f"{o} phase @ 10 Hz [deg]",
         )
     ]
+    params = PlantParameters(**reference["parameters"])
+    limits = {k: f(params) for k, (_, f) in HARDWARE_LIMITS.items()}
     rows_a, rows_b, rows_c, summary = [], [], [], []
     for e in entries:
         m = e.metrics
@@ -71,6 +74,8 @@ def metrics_section(
         if e.kind == "best":
             rec = next(r for r in records if record_name(r) == e.record)
             within = _best_within_limits(rec)
+        if within and _any_over(m, limits):
+            within = False  # a printed sine or 1 cm step figure above its hardware limit
         status = [e.label, yes(m["stable"]), yes(within), *[dominated(e, r) for r in compared]]
         freq = []
         for o in ("x_R", "x_p"):
@@ -101,8 +106,14 @@ def metrics_section(
         )
         rows_c.append(
             [e.label]
-            + [fmt(m[f"sine.{k}"], spec, scale) for k, spec, scale in _USAGE_COLUMNS]
-            + [fmt(m[f"step.{k}"], spec, scale) for k, spec, scale in _USAGE_COLUMNS[1:4]]
+            + [
+                _usage_cell(m[f"sine.{k}"], k, spec, scale, limits)
+                for k, spec, scale in _USAGE_COLUMNS
+            ]
+            + [
+                _usage_cell(m[f"step.{k}"], k, spec, scale, limits)
+                for k, spec, scale in _USAGE_COLUMNS[1:4]
+            ]
         )
         summary.append(
             {
@@ -119,8 +130,6 @@ def metrics_section(
                 "metrics": dict(m),
             }
         )
-    params = PlantParameters(**reference["parameters"])
-    limits = {k: f(params) for k, (_, f) in HARDWARE_LIMITS.items()}
     rows_c.append(
         [
             "hardware limit",
@@ -162,12 +171,54 @@ def metrics_section(
         ],
         rows_c,
     )
+    doc.p(
+        "**Bold (over)**: above its hardware limit (last row; a step's flow against the same "
+        "one-FCA pump share as a sine's). The nonlinear rig's figures are in the verification "
+        "section."
+    )
     if bode:
         doc.image(
             "bode.png",
             "Bode plots x_i → x_p and x_i → x_R of the stable designs: " + "; ".join(bode) + ".",
         )
     return summary
+
+
+_USAGE_LIMITS = {
+    "spool_opening_m": "valve_max_opening",
+    "flow_l_per_min": "pump_share",
+    "piston_travel_m": "piston_half_stroke",
+}
+"""Usage column -> the hardware limit it is flagged against."""
+LIMIT_RTOL = 1e-6
+"""A figure on its limit to this fraction is not over it (IPOPT meets active constraints to
+its tolerance, as the study's constraint check)."""
+
+
+def _over(value, key: str, limits: dict[str, float]) -> bool:
+    """Whether a usage figure is above the hardware limit of its column."""
+    limit = limits.get(_USAGE_LIMITS.get(key, ""))
+    x = num(value)
+    return limit is not None and x is not None and math.isfinite(x) and x > limit * (1 + LIMIT_RTOL)
+
+
+def _any_over(m: dict, limits: dict[str, float]) -> bool:
+    """Whether any sine or step usage figure the usage table prints is over its limit."""
+    return any(
+        _over(m.get(f"{test}.{key}"), key, limits)
+        for test in ("sine", "step")
+        for key in _USAGE_LIMITS
+    )
+
+
+def _usage_cell(value, key: str, spec: str, scale: float, limits: dict[str, float]) -> str:
+    """A usage figure as table text, bold and marked when above its hardware limit."""
+    text = fmt(value, spec, scale)
+    limit = limits.get(_USAGE_LIMITS.get(key, ""))
+    x = num(value)
+    if limit is not None and x is not None and math.isfinite(x) and x > limit * (1 + LIMIT_RTOL):
+        return f"**{text}** (over)"
+    return text
 
 
 _USAGE_COLUMNS = (

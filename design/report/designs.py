@@ -106,6 +106,7 @@ def _evaluated(design: Design) -> dict:
 
 
 def best_entries(records: Sequence[dict]) -> list[Entry]:
+    """The best design of each record that has one, as a compared entry."""
     out = []
     for r in records:
         best = r.get("best")

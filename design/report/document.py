@@ -68,24 +68,30 @@ class Doc:
         self.blocks: list[_Block] = []
 
     def h(self, level: int, text: str) -> None:
+        """A heading of ``level`` (1 the title)."""
         self.blocks.append(_Heading(level, text))
 
     def p(self, text: str) -> None:
+        """A paragraph."""
         self.blocks.append(_Para(text))
 
     def ul(self, items: Sequence[str]) -> None:
+        """A bullet list (nothing when ``items`` is empty)."""
         if items:
             self.blocks.append(_List(tuple(items)))
 
     def table(self, headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
+        """A table; every cell is shown as ``str`` of its value."""
         self.blocks.append(
             _Table(tuple(map(str, headers)), tuple(tuple(map(str, r)) for r in rows))
         )
 
     def image(self, file: str, caption: str) -> None:
+        """A figure: ``file`` relative to the report folder, with its caption."""
         self.blocks.append(_Image(file, caption))
 
     def markdown(self) -> str:
+        """The blocks as Markdown (``report.md``)."""
         out: list[str] = []
         for b in self.blocks:
             if isinstance(b, _Heading):
@@ -103,6 +109,7 @@ class Doc:
         return "\n\n".join(out) + "\n"
 
     def html(self, title: str) -> str:
+        """The blocks as one self-contained HTML page (``report.html``)."""
         body: list[str] = []
         for b in self.blocks:
             if isinstance(b, _Heading):

@@ -24,6 +24,7 @@ from swashlab.design.report.reading import (
     record_name,
     record_study,
 )
+from swashlab.models.plants import position_outputs
 
 __all__ = ["bode_figure", "history_figure", "pareto_figure"]
 
@@ -68,8 +69,8 @@ def bode_figure(entries: Sequence[Entry], path: Path) -> list[str]:
         seen[e.design] = len(curves)
         curves.append((label, e.design.state_space()))
     outputs = (
-        ("x_p",)
-        if entries and entries[0].design is not None and entries[0].design.kind == "1mass"
+        position_outputs(entries[0].design.kind)
+        if entries and entries[0].design is not None
         else OUTPUTS
     )
     with _many_colours():

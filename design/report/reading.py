@@ -11,9 +11,10 @@ import json
 import math
 from typing import Any
 
-from swashlab.design.analysis.evaluation import L_PER_MIN
-from swashlab.design.cli.output import to_jsonable
-from swashlab.design.study.schema import METRICS
+from swashlab.design.analysis.registry import REGISTRY
+from swashlab.design.records import to_jsonable
+from swashlab.models import plants
+from swashlab.models.units import M3_PER_S_TO_L_PER_MIN
 
 __all__ = [
     "KIND_TEXT",
@@ -21,6 +22,7 @@ __all__ = [
     "finite",
     "flat_metrics",
     "fmt",
+    "metric_format",
     "metric_of",
     "metric_unit",
     "normalise",
@@ -101,9 +103,15 @@ def record_study(record: dict) -> dict:
 
 
 def metric_unit(metric: str) -> str:
-    """The unit of a study metric; "" when unknown or dimensionless."""
-    info = METRICS.get(metric)
+    """The unit of a metric (the registry's); "" when unknown or dimensionless."""
+    info = REGISTRY.get(metric)
     return "" if info is None or info.unit == "-" else info.unit
+
+
+def metric_format(metric: str) -> str:
+    """The format spec a metric's values are printed with (the registry's; ``.4g`` if unknown)."""
+    info = REGISTRY.get(metric)
+    return ".4g" if info is None else info.format
 
 
 def metric_of(label: str) -> str:
@@ -113,7 +121,7 @@ def metric_of(label: str) -> str:
 
 def rotor_output(record: dict) -> str:
     """The output the thesis's claims are about: x_R, or x_p for the 1-mass model."""
-    return "x_p" if record.get("model") == "1mass" else "x_R"
+    return plants.rotor_output(record.get("model"))
 
 
 def flat_metrics(ev: dict | None) -> dict[str, float | bool | None]:
@@ -144,7 +152,7 @@ def flat_metrics(ev: dict | None) -> dict[str, float | bool | None]:
         flow = num(peaks.get("Q_L"))
         out[f"{test}.frequency_hz"] = num(usage.get("frequency_hz"))
         out[f"{test}.spool_opening_m"] = num(peaks.get("x_v"))
-        out[f"{test}.flow_l_per_min"] = None if flow is None else flow * L_PER_MIN
+        out[f"{test}.flow_l_per_min"] = None if flow is None else flow * M3_PER_S_TO_L_PER_MIN
         out[f"{test}.piston_travel_m"] = num(peaks.get("x_p"))
         out[f"{test}.sca_travel_m"] = num(peaks.get("x_SCA"))
     return out

@@ -7,12 +7,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from swashlab.design.cli.common import DESIGN_ALIASES
-from swashlab.design.loop.controller import controller_parameter_info
+from swashlab.design.loop.controller import DESIGN_ALIASES, controller_parameter_info
+from swashlab.design.optimise.registry import OPTIMISERS
 from swashlab.design.report.document import Doc
 from swashlab.design.report.reading import (
     KIND_TEXT,
     fmt,
+    metric_format,
     metric_of,
     metric_unit,
     num,
@@ -47,13 +48,13 @@ def provenance_section(doc: Doc, records: Sequence[dict]) -> None:
             record_study(r).get("optimizer", {}),
             bool((r.get("provenance") or {}).get("quick")),
         )
-        method = opt.get("method", "?")
+        spends = getattr(OPTIMISERS.get(opt.get("method", "?")), "budget", ())
         parts = []
-        if method.startswith("optuna"):
+        if "trials" in spends:
             trials = opt.get("trials", "?")
             trials = min(opt.get("quick_trials", trials), trials) if quick else trials
             parts.append(f"{trials} trials")
-        if "ipopt" in method:
+        if "starts" in spends:
             starts = opt.get("starts", "?")
             starts = min(opt.get("quick_starts", starts), starts) if quick else starts
             parts.append(f"{starts} starts")
@@ -130,7 +131,7 @@ def optimizer_section(doc: Doc, records: Sequence[dict], history: list[str]) -> 
     for r in records:
         status = r.get("optimizer_status") or {}
         doc.h(3, f"{record_name(r)}: {_method(r)}")
-        if _method(r) == "none":
+        if not getattr(OPTIMISERS.get(_method(r)), "searches", True):
             doc.p(
                 'No optimisation (`method = "none"`): the design at the variables\' starts '
                 "(or the study's fixed design) was evaluated."
@@ -262,7 +263,7 @@ def best_section(doc: Doc, records: Sequence[dict]) -> None:
                     [
                         k,
                         objectives.get(k, {}).get("direction", "?"),
-                        fmt(v),
+                        fmt(v, metric_format(metric_of(k))),
                         metric_unit(metric_of(k)) or "–",
                     ]
                     for k, v in best["objectives"].items()
@@ -288,7 +289,7 @@ def best_section(doc: Doc, records: Sequence[dict]) -> None:
             value = (
                 ("yes" if num(c.get("value")) == 1.0 else "no")
                 if metric == "stable"
-                else fmt(c.get("value"))
+                else fmt(c.get("value"), metric_format(metric))
             )
             rows.append(
                 [

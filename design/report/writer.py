@@ -13,6 +13,7 @@ import tempfile
 from importlib import metadata
 from pathlib import Path
 
+from swashlab.design.records import write_json_atomic
 from swashlab.design.report.claims import claims_section
 from swashlab.design.report.comparison import metrics_section
 from swashlab.design.report.designs import best_entries, thesis_strategy_entries
@@ -26,7 +27,8 @@ from swashlab.design.report.sections import (
     optimizer_section,
     provenance_section,
 )
-from swashlab.design.study.run import write_json_atomic
+from swashlab.design.report.verification import verification_section
+from swashlab.models.errors import BadInput, OutputExists
 
 __all__ = ["REPORT_FILES", "write_report"]
 
@@ -77,6 +79,7 @@ def _build(records: list[dict], folder: Path) -> None:
         )
     best_section(doc, records)
     robust_section(doc, records)
+    verification = verification_section(doc, records)
     table = metrics_section(doc, records, entries, reference, bode)
     claims = claims_section(doc, records, reference)
 
@@ -98,10 +101,20 @@ def _build(records: list[dict], folder: Path) -> None:
             "comparison": table,
             **claims,
             "figures": figures,
+            "verification": verification,
             "pareto_records": pareto,
             "pareto_skipped": skipped,
         },
     )
+
+
+def _remove_leftovers(out: Path) -> None:
+    """Remove the temporary folders an interrupted report of ``out`` left (``kill -9`` skips
+    the cleanup below), so that they do not pile up beside it."""
+    for pattern in (f".{out.name}.*.tmp", f".{out.name}.*.old"):
+        for leftover in out.parent.glob(pattern):
+            if leftover.is_dir() and not leftover.is_symlink():
+                shutil.rmtree(leftover, ignore_errors=True)
 
 
 def _looks_like_report(path: Path) -> bool:
@@ -114,12 +127,13 @@ def write_report(records: list[dict], out: Path) -> Path:
     ``out`` may already hold an earlier report (it is replaced) but nothing else. Returns ``out``.
     """
     if not records:
-        raise ValueError("write_report: no records")
+        raise BadInput("write_report: no records")
     out = Path(out)
     if out.exists() and not _looks_like_report(out):
-        raise FileExistsError(f"{out}: exists and is not a report folder; not replacing it")
+        raise OutputExists(f"{out}: exists and is not a report folder; not replacing it")
     records = [normalise(r) for r in records]
     out.parent.mkdir(parents=True, exist_ok=True)
+    _remove_leftovers(out)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
     try:
         _build(records, tmp)

@@ -1,31 +1,10 @@
 """Robust stability certificate: one quadratic Lyapunov function for a whole parameter box.
 
-For a design and a box of uncertain parameters ``u_j ∈ [lo_j, hi_j]`` this module searches a
-matrix ``P ≻ 0`` with ``AᵀP + P·A ≺ 0`` for every closed-loop state matrix ``A`` in the box
-(*quadratic stability*: ``V = xᵀPx`` decreases along every trajectory whatever the parameter
-values, even if they vary in time, at any rate).
-
-Why finitely many vertices suffice. Newton's law divides each velocity row by its mass and
-Merritt's pressure row is linear in the bulk modulus, so ``A`` is *multi-affine* (affine in each
-coordinate separately) in ``w``, where ``w_j = u_j`` for a parameter ``A`` is affine in (a
-stiffness, a damping, the bulk modulus, a gain) and ``w_j = 1/u_j`` for one that divides rows
-(a mass, the chamber volume). Equivalently ``A`` is affine in the monomials
-``θ = ∏ w_j`` (``1/M``, ``K/M``, ``B/M``, ``β``, ...) that occur. Both forms are read off the
-CasADi model itself (exact derivatives, verified at random points), never hand-copied.
-
-Two vertex sets, both sound because the Lyapunov inequality is affine in ``A``:
-
-- ``"corners"`` (default): the 2^p corners of the physical box. A multi-affine function on a
-  box is the multilinear interpolation of its corner values with non-negative weights summing
-  to one, so every ``A`` in the box is a convex combination of the corner matrices. No
-  conservatism beyond the common Lyapunov function.
-- ``"theta-box"``: the 2^q corners of the box of θ (each component's interval over the box).
-  θ components sharing a physical parameter (``K_B/M_B`` and ``1/M_B``) then vary
-  independently: the set certified is larger than the physical one (conservative, and q > p).
-
-A certificate is issued only for a strictly stable nominal design, when the solver reports
-``optimal`` and an independent eigenvalue check of ``P`` and of every ``A_vᵀP + P·A_v`` passes.
-:func:`validate_by_sampling` checks the claim against dense Sobol sampling of the box.
+For a design and a box of uncertain parameters this module searches ``P ≻ 0`` with
+``AᵀP + P·A ≺ 0`` at every vertex of the box (``A`` is multi-affine in the parameters or their
+inverses, read off the CasADi model), checks the solver's answer independently, and compares it
+with dense sampling (:func:`validate_by_sampling`). Why the vertices suffice, the two vertex
+sets and how to read a result: ``docs/certificate.md``.
 """
 
 from __future__ import annotations
@@ -45,9 +24,16 @@ import scipy.linalg as sla
 from scipy.stats import qmc
 
 from swashlab.design.analysis.evaluation import Design
+from swashlab.design.analysis.stability import is_stable, stable_poles
+from swashlab.design.analysis.threads import one_blas_thread
 from swashlab.design.loop.architecture import controlled_linear_model
-from swashlab.design.loop.controller import DESIGN_ALIASES, ControllerParameters
+from swashlab.design.loop.controller import (
+    DESIGN_ALIASES,
+    ControllerParameters,
+    ControllerStructure,
+)
 from swashlab.models import PlantParameters
+from swashlab.models.errors import BadInput
 
 __all__ = [
     "AFFINE_RTOL",
@@ -76,8 +62,6 @@ CHECK_RTOL = 1e-9
 """Independent check: ``λmax(A_vᵀP + P·A_v) < −rtol·‖A_v‖·‖P‖`` and ``λmin(P) > rtol·‖P‖``
 (2-norms, balanced coordinates), ``rtol`` = CHECK_RTOL (far above double-precision rounding,
 ~n·1e-16), or more to cover the affine form's measured error (:func:`common_lyapunov`)."""
-STABILITY_RTOL = 1e-9
-"""A matrix is strictly stable when its largest real part is below ``−STABILITY_RTOL·‖A‖``."""
 MAX_VERTICES = 4096
 """Largest vertex set the SDP is built for (2^12): the count doubles with every parameter."""
 _TERM_RTOL = 1e-12  # a θ term whose largest contribution over the box is below this is zero
@@ -103,6 +87,7 @@ class UncertainParameter:
         return self.low, self.high
 
     def w(self, u: np.ndarray) -> np.ndarray:
+        """The affine coordinate of the values ``u``: ``1/u`` for an inverse parameter, else u."""
         return 1.0 / u if self.inverse else u
 
 
@@ -118,6 +103,7 @@ class AffineForm:
 
     @property
     def theta_names(self) -> tuple[str, ...]:
+        """A readable name for each monomial of θ."""
         return tuple(_monomial_name(self.parameters, s) for s in self.monomials)
 
     def theta(self, u: np.ndarray) -> np.ndarray:
@@ -150,10 +136,13 @@ class AffineForm:
 class SamplingCheck:
     """Dense sampling of the box: Sobol points plus the 2^p corners."""
 
-    n_samples: int
     unstable_fraction: float
+    """Share of the samples that are not stable (:mod:`~swashlab.design.analysis.stability`)."""
     worst_real_part: float
+    """Largest real part of a pole over the samples [rad/s]."""
     worst_point: dict[str, float]
+    """The parameter values where it is reached."""
+    n_samples: int
 
 
 @dataclass(frozen=True)
@@ -180,6 +169,7 @@ class Certificate:
     P: np.ndarray | None = field(default=None, repr=False)
 
     def to_dict(self, *, with_p: bool = False) -> dict[str, Any]:
+        """The certificate as JSON-able data, with the Lyapunov matrix P if ``with_p``."""
         data = {
             k: getattr(self, k)
             for k in self.__dataclass_fields__
@@ -210,20 +200,20 @@ def parse_range(text: str, design: Design) -> tuple[str, tuple[float, float]]:
     name, sep, spec = text.partition("=")
     name, spec = _canonical(name.strip()), spec.strip()
     if not sep or not name:
-        raise ValueError(f"range {text!r}: expected NAME=LO:HI or NAME=±PCT%")
+        raise BadInput(f"range {text!r}: expected NAME=LO:HI or NAME=±PCT%")
     _known(name, text)
     if spec.startswith(("±", "+-")) and spec.endswith("%"):
         number = spec.removeprefix("±").removeprefix("+-")[:-1]
         pct = _number(number, text)
         if pct < 0:
-            raise ValueError(f"range {text}: the percentage must be >= 0")
+            raise BadInput(f"range {text}: the percentage must be >= 0")
         value = _nominal(design, name)
         low, high = sorted((value * (1 - pct / 100), value * (1 + pct / 100)))
         _check_one(design, name, low, high, f"{text} ({low:g}:{high:g})")
         return name, (low, high)
     low_text, colon, high_text = spec.partition(":")
     if not colon:
-        raise ValueError(f"range {text!r}: expected NAME=LO:HI or NAME=±PCT%")
+        raise BadInput(f"range {text!r}: expected NAME=LO:HI or NAME=±PCT%")
     low, high = _number(low_text, text), _number(high_text, text)
     _check_one(design, name, low, high, text)
     return name, (low, high)
@@ -233,28 +223,28 @@ def _number(text: str, label: str) -> float:
     try:
         return float(text)
     except ValueError:
-        raise ValueError(f"range {label}: {text.strip()!r} is not a number") from None
+        raise BadInput(f"range {label}: {text.strip()!r} is not a number") from None
 
 
 def _known(name: str, label: str) -> None:
     if name not in PlantParameters.names() and name not in ControllerParameters.names():
-        raise ValueError(f"range {label}: unknown parameter name {name!r}")
+        raise BadInput(f"range {label}: unknown parameter name {name!r}")
 
 
 def check_ranges(design: Design, ranges: Ranges) -> dict[str, tuple[float, float]]:
     """Canonical names -> (lo, hi); ValueError naming the range when one is unusable."""
     out: dict[str, tuple[float, float]] = {}
     if not ranges:
-        raise ValueError("ranges: give at least one uncertain parameter")
+        raise BadInput("ranges: give at least one uncertain parameter")
     for raw, bounds in ranges.items():
         name = _canonical(raw)
         try:
             low, high = (float(b) for b in bounds)
         except (TypeError, ValueError):
-            raise ValueError(f"range {raw}: expected (lo, hi), got {bounds!r}") from None
+            raise BadInput(f"range {raw}: expected (lo, hi), got {bounds!r}") from None
         label = f"{raw}={low:g}:{high:g}"
         if name in out:
-            raise ValueError(f"range {label}: {name} is given twice")
+            raise BadInput(f"range {label}: {name} is given twice")
         _check_one(design, name, low, high, label)
         out[name] = (low, high)
     return out
@@ -263,9 +253,9 @@ def check_ranges(design: Design, ranges: Ranges) -> dict[str, tuple[float, float
 def _check_one(design: Design, name: str, low: float, high: float, label: str) -> None:
     _known(name, label)
     if not (math.isfinite(low) and math.isfinite(high)):
-        raise ValueError(f"range {label}: bounds must be finite numbers")
+        raise BadInput(f"range {label}: bounds must be finite numbers")
     if low > high:
-        raise ValueError(f"range {label}: lower bound exceeds upper bound")
+        raise BadInput(f"range {label}: lower bound exceeds upper bound")
     for value in (low, high):  # the datasheet's sign rules are intervals: the ends suffice
         try:
             if name in PlantParameters.names():
@@ -273,14 +263,16 @@ def _check_one(design: Design, name: str, low: float, high: float, label: str) -
             else:
                 design.controller.replace(**{name: value})
         except ValueError as exc:
-            raise ValueError(f"range {label}: {exc}") from None
+            raise BadInput(f"range {label}: {exc}") from None
 
 
 # --- the affine form from the CasADi model ---------------------------------------------------
 
 
 @cache
-def _a_function(kind: str, structure) -> tuple[ca.Function, tuple[str, ...]]:
+def _a_function(
+    kind: str, structure: ControllerStructure
+) -> tuple[ca.Function, tuple[str, ...]]:
     model = controlled_linear_model(kind, structure)
     p = ca.SX.sym("p", len(model.parameter_names))
     return ca.Function("A", [p], [model.abcd(p)[0]]), model.parameter_names
@@ -335,7 +327,7 @@ def _classify(design: Design, ranges: dict[str, tuple[float, float]]) -> list[Un
             _rel(np.array(slope(x)) * (hi - lo), s) < _TERM_RTOL
             for x, s in zip(probes, scales, strict=True)
         ):
-            raise ValueError(
+            raise BadInput(
                 f"{label}: the {design.kind} closed loop does not depend on {name} "
                 f"(structure {design.structure.key})"
             )
@@ -357,7 +349,7 @@ def _classify(design: Design, ranges: dict[str, tuple[float, float]]) -> list[Un
         if min(linear, inverse) < AFFINE_RTOL:
             out.append(UncertainParameter(name, lo, hi, _nominal(design, name), inverse < linear))
             continue
-        raise ValueError(
+        raise BadInput(
             f"{label}: the closed-loop A is affine neither in {name} nor in 1/{name}; "
             "the vertex certificate cannot take this parameter"
         )
@@ -439,7 +431,7 @@ def affine_form(design: Design, ranges: Ranges) -> AffineForm:
     )
     error = _form_error(design, form)
     if error > AFFINE_RTOL:
-        raise ValueError(
+        raise BadInput(
             "ranges "
             + ", ".join(f"{k}={v[0]:g}:{v[1]:g}" for k, v in varying.items())
             + f": the closed-loop A is not affine in θ (relative error {error:.2g})"
@@ -501,12 +493,12 @@ def vertex_matrices(
         low, high = form.theta_bounds()
         corners = np.array(list(itertools.product(*zip(low, high, strict=True)))).reshape(-1, q)
         return form.matrix(corners), form
-    raise ValueError(f"vertices: unknown {vertices!r}; expected 'corners' or 'theta-box'")
+    raise BadInput(f"vertices: unknown {vertices!r}; expected 'corners' or 'theta-box'")
 
 
 def _check_count(count: int, mode: str, what: str) -> None:
     if count > MAX_VERTICES:
-        raise ValueError(
+        raise BadInput(
             f"vertices {mode}: {what} give {count} vertices, more than {MAX_VERTICES}; "
             "narrow the uncertain set"
             + (" or use vertices='corners'" if mode == "theta-box" else "")
@@ -533,10 +525,6 @@ class LyapunovResult:
 
 def _max_real(a: np.ndarray) -> np.ndarray:
     return np.linalg.eigvals(a).real.max(axis=-1)
-
-
-def _strictly_stable(a: np.ndarray) -> bool:
-    return bool(_max_real(a) < -STABILITY_RTOL * np.linalg.norm(a, 2))
 
 
 _SOLVER_OPTIONS: dict[str, dict[str, Any]] = {
@@ -601,6 +589,7 @@ def _check(mats: np.ndarray, p: np.ndarray, rtol: float) -> tuple[float | None, 
     return float(np.linalg.eigvalsh(reduced)[:, 0].min()), ""
 
 
+@one_blas_thread
 def common_lyapunov(
     matrices: np.ndarray,
     *,
@@ -619,7 +608,7 @@ def common_lyapunov(
     """
     solver = solver.upper()
     if solver not in _SOLVERS:
-        raise ValueError(f"solver: unknown {solver!r}; expected one of {', '.join(_SOLVERS)}")
+        raise BadInput(f"solver: unknown {solver!r}; expected one of {', '.join(_SOLVERS)}")
     mats = np.asarray(matrices, dtype=float)
     started = time.perf_counter()
     _, (scale, _) = sla.matrix_balance(mats.mean(axis=0), permute=False, separate=True)
@@ -665,6 +654,7 @@ def common_lyapunov(
     return result(True, p_bal, margin)
 
 
+@one_blas_thread
 def certify(
     design: Design,
     ranges: Ranges,
@@ -683,7 +673,7 @@ def certify(
     """
     solver = solver.upper()
     if solver not in _SOLVERS:
-        raise ValueError(f"solver: unknown {solver!r}; expected one of {', '.join(_SOLVERS)}")
+        raise BadInput(f"solver: unknown {solver!r}; expected one of {', '.join(_SOLVERS)}")
     checked = check_ranges(design, ranges)
     design = _with_values(design, {k: v[0] for k, v in checked.items() if v[0] == v[1]})
     mats, form = vertex_matrices(design, checked, vertices)
@@ -704,7 +694,7 @@ def certify(
             "n_samples": sampling.n_samples,
             "worst_point": sampling.worst_point,
         }
-    if not _strictly_stable(a_nominal):
+    if not is_stable(a_nominal):
         return Certificate(
             certified=False,
             message="no certificate: the nominal design is not strictly stable (largest real "
@@ -758,13 +748,14 @@ def certify(
 # --- sampling --------------------------------------------------------------------------------
 
 
+@one_blas_thread
 def validate_by_sampling(
     design: Design, ranges: Ranges, n: int = 4096, seed: int = 0
 ) -> SamplingCheck:
     """Eigenvalues of ``A`` at ``n`` scrambled-Sobol points of the box and at its corners."""
     checked = check_ranges(design, ranges)
     if n < 1:
-        raise ValueError(f"samples: must be >= 1, got {n}")
+        raise BadInput(f"samples: must be >= 1, got {n}")
     names = list(checked)
     low = np.array([checked[k][0] for k in names])
     high = np.array([checked[k][1] for k in names])
@@ -774,14 +765,16 @@ def validate_by_sampling(
     corners = np.array(list(itertools.product(*zip(low, high, strict=True))))
     points = np.vstack([low + unit * (high - low), corners])
     real = np.empty(len(points))
+    unstable = np.empty(len(points), dtype=bool)
     chunk = 4096
     for start in range(0, len(points), chunk):
-        block = points[start : start + chunk]
-        real[start : start + chunk] = _max_real(_matrices_at(design, names, block))
+        lam = np.linalg.eigvals(_matrices_at(design, names, points[start : start + chunk]))
+        real[start : start + chunk] = lam.real.max(axis=-1)
+        unstable[start : start + chunk] = ~stable_poles(lam)
     worst = int(np.argmax(real))
     return SamplingCheck(
         n_samples=len(points),
-        unstable_fraction=float(np.mean(real >= 0.0)),
+        unstable_fraction=float(np.mean(unstable)),
         worst_real_part=float(real[worst]),
         worst_point={k: float(v) for k, v in zip(names, points[worst], strict=True)},
     )

@@ -1,11 +1,8 @@
 """Running a study: optimise, re-evaluate the best designs exactly, and write the lab record.
 
-``run_study`` dispatches on ``optimizer.method``:
-
-- ``none``: evaluate the design at the variables' starts (and the thesis strategies);
-- ``optuna-tpe`` / ``optuna-nsga2``: batched Optuna search, persisted and resumable;
-- ``ipopt``: multi-start IPOPT from the starts and Sobol points (:mod:`.optimize_ipopt`);
-- ``optuna+ipopt``: Optuna, then IPOPT polishing the best Optuna points.
+``run_study`` poses the study as an optimiser's :class:`~swashlab.design.optimise.base.Problem`
+and runs the back end its ``optimizer.method`` names in
+:data:`~swashlab.design.optimise.registry.OPTIMISERS` (``none`` evaluates the start values).
 
 Every reported design is re-evaluated with the one-at-a-time exact path and checked against
 every constraint. The record (``result.json``) carries its provenance: swashlab and library
@@ -28,40 +25,49 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.stats import qmc
 
 from swashlab.design.analysis.batch import BatchEvaluator
-from swashlab.design.analysis.evaluation import Design, Evaluation, evaluate
+from swashlab.design.analysis.evaluation import Design, Evaluation, evaluate, evaluate_strategies
+from swashlab.design.analysis.registry import REGISTRY
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
-from swashlab.design.loop.strategies import evaluate_strategies, strategies
-from swashlab.design.optimise.ipopt import BandwidthProblem, solve_bandwidth
-from swashlab.design.optimise.search import (
+from swashlab.design.loop.strategies import strategies
+from swashlab.design.optimise.base import (
+    Budget,
     ConstraintSpec,
     ObjectiveSpec,
-    PlanChanged,
+    OptimiserResult,
+    Problem,
+    Progress,
+    Store,
     VariableSpec,
-    constraint_matrix,
-    feasible_trials,
-    open_storage,
-    run_optuna,
 )
+from swashlab.design.optimise.ipopt import BandwidthProblem
+from swashlab.design.optimise.ipopt import start_record as ipopt_start_record
+from swashlab.design.optimise.registry import OPTIMISERS, Entry, optimiser
+from swashlab.design.optimise.search import PlanChanged, open_storage, screen
 from swashlab.design.records import write_json_atomic
-from swashlab.design.study.schema import Study, StudyError, resolve_limit
+from swashlab.design.study.schema import Study, resolve_limit
 from swashlab.models import PlantParameters
+from swashlab.models.errors import BadInput, FileError, FilePlanChanged, MissingFile
+from swashlab.models.plants import rotor_output
 
 __all__ = [
+    "CONSTRAINT_RTOL",
+    "RESULT_FILE",
     "StudyContext",
     "batch_key",
     "design_dict",
     "design_from_dict",
     "exact_metric",
     "ipopt_problem",
+    "ipopt_start_record",
     "load_result",
     "optuna_specs",
     "plan_fingerprint",
     "provenance",
     "run_study",
     "screened_starts",
+    "study_problem",
     "write_json_atomic",
 ]
 
@@ -79,55 +85,16 @@ PLAN_PARTS = (
     "robust",
 )
 """The parts of a study file that define the problem (not the budget, seed or description)."""
-_BATCH_CHANNEL = {
-    "bandwidth_hz": "bandwidth_hz",
-    "upper_bandwidth_hz": "upper_bandwidth_hz",
-    "peak_db": "peak_db",
-    "peak_hz": "peak_hz",
-    "phase_deg_at_10hz": "phase_deg",
-}
-_BATCH_OTHER = {
-    "phase_margin_deg": "phase_margin_deg",
-    "sine_spool_opening_m": "sine.spool_opening_m",
-    "sine_flow_l_per_min": "sine.flow_l_per_min",
-    "sine_piston_travel_m": "sine.piston_travel_m",
-    "sine_sca_travel_m": "sine.sca_travel_m",
-}
 
 
 def batch_key(metric: str, output: str | None) -> str | None:
     """The :class:`BatchEvaluator` array of a study metric, or None if only exact."""
-    if metric in _BATCH_CHANNEL:
-        return f"{output}.{_BATCH_CHANNEL[metric]}"
-    return _BATCH_OTHER.get(metric)
+    return REGISTRY.batch_key(metric, output)
 
 
 def exact_metric(ev: Evaluation, metric: str, output: str | None) -> float:
     """A study metric from the exact evaluation (nan when the design is unstable)."""
-    if metric == "stable":
-        return 1.0 if ev.stable else 0.0
-    if not ev.stable:
-        return math.nan
-    if output is not None:
-        channel = ev.channels[output]
-        name = "phase_deg" if metric == "phase_deg_at_10hz" else metric
-        return float(getattr(channel, name))
-    if metric == "phase_margin_deg":
-        return ev.margins.phase_margin_deg
-    if metric == "gain_margin_db":
-        return ev.margins.gain_margin_db
-    test, _, rest = metric.partition("_")
-    usage = ev.sine_usage if test == "sine" else ev.step_usage
-    if usage is None:
-        return math.nan
-    signal = {
-        "spool_opening_m": "x_v",
-        "flow_l_per_min": "Q_L",
-        "piston_travel_m": "x_p",
-        "sca_travel_m": "x_SCA",
-    }[rest]
-    value = usage.peaks.get(signal, math.nan)
-    return value * 6e4 if signal == "Q_L" else value
+    return REGISTRY.exact_value(ev, metric, output)
 
 
 def design_dict(design: Design) -> dict:
@@ -141,6 +108,7 @@ def design_dict(design: Design) -> dict:
 
 
 def design_from_dict(data: dict) -> Design:
+    """The :class:`Design` a record stores (the inverse of :func:`design_dict`)."""
     return Design(
         data["kind"],
         PlantParameters(**data["parameters"]),
@@ -183,6 +151,7 @@ class StudyContext:
             self.constraints.append((c, c.min, high))
 
     def design(self, values) -> Design:
+        """The design at the variables' ``values`` (in :attr:`variables` order)."""
         mapping = dict(zip(self.variables, map(float, values), strict=True))
         return Design(
             self.kind,
@@ -192,6 +161,7 @@ class StudyContext:
         )
 
     def check(self, ev: Evaluation) -> tuple[bool, list[dict]]:
+        """Whether ``ev`` meets every constraint, and one row per constraint for the record."""
         rows, ok = [], ev.stable
         for c, low, high in self.constraints:
             value = exact_metric(ev, c.metric, c.output)
@@ -273,7 +243,7 @@ def optuna_specs(
     for o in ctx.study.objectives:
         key = batch_key(o.metric, o.output)
         if key is None:
-            raise ValueError(f"objectives: {o.label} is not available to the batched search")
+            raise BadInput(f"objectives: {o.label} is not available to the batched search")
         objectives.append(ObjectiveSpec(key, o.direction))
     constraints = []
     for c, low, high in ctx.constraints:
@@ -281,7 +251,7 @@ def optuna_specs(
             continue  # always the first column of the constraint matrix
         key = batch_key(c.metric, c.output)
         if key is None:
-            raise ValueError(
+            raise BadInput(
                 f"constraints: {c.label} is checked exactly but is not available to the batched"
                 " search; remove it or use method = 'ipopt'"
             )
@@ -297,7 +267,7 @@ def ipopt_problem(ctx: StudyContext) -> BandwidthProblem:
     """
     (objective,) = ctx.study.objectives
     if objective.metric != "bandwidth_hz" or objective.direction != "maximize":
-        raise ValueError("objectives: the IPOPT formulation maximises bandwidth_hz")
+        raise BadInput("objectives: the IPOPT formulation maximises bandwidth_hz")
     peaks, pm, usage = {}, None, {}
     for c, low, high in ctx.constraints:
         if c.metric == "peak_db" and high is not None:
@@ -327,149 +297,64 @@ def ipopt_problem(ctx: StudyContext) -> BandwidthProblem:
     )
 
 
-def _run_optuna(ctx: StudyContext, quick: bool, progress, evaluator=None) -> tuple[dict, list]:
-    study = ctx.study
+def study_problem(
+    ctx: StudyContext,
+    evaluator=None,
+    *,
+    smooth: bool = False,
+    sample_names: tuple[str, ...] = (),
+) -> Problem:
+    """The study as an optimiser's problem, evaluated by ``evaluator`` (default: the batched
+    evaluator of the nominal plant); ``smooth`` adds IPOPT's form (:func:`ipopt_problem`)."""
     variables, objectives, constraints = optuna_specs(ctx)
     if evaluator is None:
         evaluator = BatchEvaluator(
             ctx.kind, ctx.structure, ctx.params, ctx.controller, ctx.variables
         )
-    storage = open_storage(study.study.storage, study.results_dir)
-    method = study.optimizer.method
-    method = "optuna-tpe" if method == "optuna+ipopt" else method
-    started = time.perf_counter()
+    return Problem(
+        tuple(variables),
+        tuple(objectives),
+        tuple(constraints),
+        evaluator,
+        smooth=ipopt_problem(ctx) if smooth else None,
+        sample_names=tuple(sample_names),
+    )
+
+
+def _budget(study: Study, quick: bool) -> Budget:
+    o = study.optimizer
+    return Budget(o.trial_budget(quick), o.batch_size, o.start_budget(quick), o.max_iter)
+
+
+def _optimise(
+    ctx: StudyContext, entry: Entry, problem: Problem, quick: bool, progress: Progress | None
+) -> OptimiserResult:
+    """Run the registered back end, in the study's Optuna storage when it keeps one."""
+    study = ctx.study
+    where = study.study.storage or str(study.journal_path)
+    store = None
+    if entry.resumable:
+        storage = open_storage(study.study.storage, study.results_dir)
+        store = Store(storage, study.study.name, plan_fingerprint(study), where)
     try:
-        optuna_study = run_optuna(
-            evaluator,
-            variables,
-            objectives,
-            constraints,
-            storage=storage,
-            study_name=study.study.name,
-            method=method,
-            seed=study.study.seed,
-            trials=study.optimizer.trial_budget(quick),
-            batch_size=study.optimizer.batch_size,
-            progress=progress,
-            plan=plan_fingerprint(study),
+        return optimiser(entry.name).run(
+            problem, _budget(study, quick), seed=study.study.seed, store=store, progress=progress
         )
     except PlanChanged as exc:
-        where = study.study.storage or str(study.journal_path)
-        raise StudyError(
+        raise FilePlanChanged(
             study.source,
             "study.name",
             f"{where} holds trials of a different problem ({', '.join(exc.changed)} changed);"
             " remove it, or give the study another name",
         ) from None
-    seconds = time.perf_counter() - started
-    trials = optuna_study.get_trials(deepcopy=False)
-    complete = [t for t in trials if t.state.name == "COMPLETE"]
-    feasible = feasible_trials(optuna_study)
-    names = [v.name for v in variables]
-    status = {
-        "method": method,
-        "trials_complete": len(complete),
-        "trials_feasible": len(feasible),
-        "trials_failed": sum(t.state.name == "FAIL" for t in trials),
-        "seconds": seconds,
-        "storage": study.study.storage or str(study.journal_path),
-    }
-    if len(objectives) == 1:
-        sign = 1.0 if objectives[0].direction == "maximize" else -1.0
-        ranked = sorted(feasible, key=lambda t: -sign * t.values[0])
-        if not ranked:  # least violated first
-            ranked = sorted(complete, key=lambda t: max(t.user_attrs["constraints"]))
-        history, best = [], -math.inf
-        for t in sorted(complete, key=lambda t: t.number):
-            if t in feasible or all(c <= 0 for c in t.user_attrs["constraints"]):
-                best = max(best, sign * t.values[0])
-            history.append([t.number, sign * best if math.isfinite(best) else None])
-        status["history"] = history
-        candidates = [[t.params[n] for n in names] for t in ranked]
-    else:
-        front = [t for t in optuna_study.best_trials if t in feasible] or optuna_study.best_trials
-        status["pareto"] = [
-            {
-                "variables": {n: t.params[n] for n in names},
-                "objectives": list(t.values),
-                "feasible": t in feasible,
-            }
-            for t in front
-        ]
-        status["all_trials"] = [
-            {"objectives": list(t.values), "feasible": t in feasible} for t in complete
-        ]
-        candidates = [[t.params[n] for n in names] for t in front]
-    return status, candidates
-
-
-def ipopt_start_record(variables, start) -> dict:
-    """One IPOPT start (an :class:`~.optimize_ipopt.IpoptStart`) as a record entry."""
-    return {
-        "start": dict(zip(variables, start.start, strict=True)),
-        "design": dict(zip(variables, start.design, strict=True)),
-        "status": start.status,
-        "success": start.success,
-        "iterations": start.iterations,
-        "seconds": start.seconds,
-        "bandwidth_hz": start.bandwidth_hz,
-        "reason": start.reason,
-    }
-
-
-SCREEN_SAMPLES = 4096
 
 
 def screened_starts(ctx: StudyContext, count: int) -> list:
-    """The best of a batched Sobol screen of the box: least violated, then best objective.
-
-    The feasible set can be a thin sliver of the box (the thesis's structure under a 1 dB rotor
-    peak), which neither a few random IPOPT starts nor a short Optuna run reliably hits; a
-    4096-point batched screen costs about a second.
-    """
+    """The best ``count`` points of a batched Sobol screen of the study's box, least violated
+    first (:func:`~swashlab.design.optimise.search.screen`)."""
     if count <= 0:
         return []
-    _, objectives, constraints = optuna_specs(ctx)
-    evaluator = BatchEvaluator(ctx.kind, ctx.structure, ctx.params, ctx.controller, ctx.variables)
-    low, high = ctx.study.bounds
-    logs = np.array([v.log for v in ctx.study.variables])
-    u = qmc.Sobol(len(low), scramble=True, seed=ctx.study.study.seed).random(SCREEN_SAMPLES)
-    safe_low, safe_high = np.where(logs, low, 1.0), np.where(logs, high, 1.0)
-    log_values = np.exp(np.log(safe_low) + u * (np.log(safe_high) - np.log(safe_low)))
-    values = np.where(logs, log_values, low + u * (high - low))
-    out = evaluator.evaluate(values)
-    violation = np.clip(constraint_matrix(out, constraints), 0.0, None).sum(axis=1)
-    sign = 1.0 if objectives[0].direction == "maximize" else -1.0
-    objective = np.nan_to_num(sign * out[objectives[0].key], nan=-np.inf)
-    order = np.lexsort((-objective, violation))
-    return [list(values[i]) for i in order[:count]]
-
-
-def _run_ipopt(ctx: StudyContext, quick: bool, starts: list, progress) -> tuple[dict, list]:
-    """IPOPT from half the given starts (Optuna's best) and the best screened points."""
-    problem = ipopt_problem(ctx)
-    n_starts = ctx.study.optimizer.start_budget(quick)
-    given = starts[: (n_starts + 1) // 2]
-    given += screened_starts(ctx, n_starts - len(given))
-    result = solve_bandwidth(
-        problem,
-        starts=given,
-        n_random=0,
-        seed=ctx.study.study.seed,
-        max_iter=ctx.study.optimizer.max_iter,
-    )
-    status = {
-        "method": "ipopt",
-        "build_seconds": result.build_seconds,
-        "starts": [ipopt_start_record(ctx.variables, s) for s in result.starts],
-    }
-    ok = sorted(
-        (s for s in result.starts if s.evaluation is not None and s.evaluation.stable),
-        key=lambda s: -s.bandwidth_hz if math.isfinite(s.bandwidth_hz) else math.inf,
-    )
-    if progress:
-        progress(len(result.starts), len(result.starts), None)
-    return status, [list(s.design) for s in ok]
+    return screen(study_problem(ctx), count, ctx.study.study.seed)
 
 
 def _pick_best(ctx: StudyContext, candidates: list, source: str, limit: int = 8) -> dict | None:
@@ -491,7 +376,7 @@ def _score(ctx: StudyContext, record: dict) -> tuple[bool, float]:
 
 def _strategies_record(ctx: StudyContext, best: dict | None) -> list[dict]:
     rows = []
-    output = "x_p" if ctx.kind == "1mass" else "x_R"
+    output = rotor_output(ctx.kind)
     for s, ev in evaluate_strategies(strategies(ctx.kind, ctx.params)):
         feasible, checks = ctx.check(ev)
         physical = [r for r in checks if r["constraint"].startswith(("sine_", "step_"))]
@@ -521,11 +406,11 @@ def _strategies_record(ctx: StudyContext, best: dict | None) -> list[dict]:
     return rows
 
 
-def _run_robust(ctx: StudyContext, quick: bool, progress) -> tuple[dict, dict, dict]:
-    """Worst-case design over the [robust] sample set, and the nominal optimum beside it."""
+def _run_robust(ctx: StudyContext, entry: Entry, quick: bool, progress) -> tuple[dict, dict, dict]:
+    """Worst-case design over the [robust] sample set, and (with a gradient back end) the
+    nominal IPOPT optimum beside it."""
     from swashlab.design.optimise.robust import (
         RobustEvaluator,
-        exchange_ipopt,
         sample_set,
         usable_bandwidth,
         worst_case,
@@ -547,32 +432,21 @@ def _run_robust(ctx: StudyContext, quick: bool, progress) -> tuple[dict, dict, d
     robust = RobustEvaluator(
         evaluator, len(ctx.variables), samples, objectives, constraints, study.robust.usage_at
     )
-    status: dict[str, Any] = {}
-    status["optuna"], candidates = _run_optuna(ctx, quick, progress, evaluator=robust)
+    problem = study_problem(ctx, robust, smooth=entry.gradient, sample_names=tuple(names))
+    result = _optimise(ctx, entry, problem, quick, progress)
+    status: dict[str, Any] = dict(result.record)
     key = objectives[0].key
-    robust_design = list(candidates[0])
-    if study.optimizer.method == "optuna+ipopt":
-        problem = ipopt_problem(ctx)
-        exchange = exchange_ipopt(
-            problem,
-            robust,
-            names,
-            robust_design,
-            constraints,
-            key,
-            max_iter=study.optimizer.max_iter,
+    robust_design = list(result.candidates[-1].designs[0])  # the back end's pick
+    nominal: tuple = ()
+    if entry.gradient:
+        searched = result.candidates[0].designs
+        nominal_run = optimiser("ipopt").run(
+            study_problem(ctx, smooth=True).with_starts(searched),
+            _budget(study, quick),
+            seed=study.study.seed,
         )
-        status["ipopt_exchange"] = exchange
-        polished = exchange["design"]
-        if (
-            worst_case(robust, polished, key)["value"]
-            > worst_case(robust, robust_design, key)["value"]
-        ):
-            robust_design = polished
-        nominal_status, nominal = _run_ipopt(ctx, quick, candidates, None)
-        status["ipopt_nominal"] = nominal_status
-    else:
-        nominal = []
+        status["ipopt_nominal"] = nominal_run.record["ipopt"]
+        nominal = nominal_run.candidates[0].designs
     nominal_best = _pick_best(ctx, nominal, "nominal optimum") if nominal else None
     guaranteed = study.robust.usage_at == "guaranteed"
     best = ctx.record_design(
@@ -637,29 +511,24 @@ def run_study(
 ) -> dict:
     """Run ``study`` (resuming its Optuna storage), write and return its record."""
     ctx = StudyContext(study)
-    method = study.optimizer.method
+    entry = OPTIMISERS[study.optimizer.method]
     status: dict[str, Any] = {}
-    best = None
     started = time.perf_counter()
-    if method == "none":
-        best = ctx.record_design(study.initial, "start values") if ctx.variables else None
-        if best is None:
-            best = ctx.record_design([], "the study's fixed design")
-    elif study.robust is not None:
-        status, best, robust_record = _run_robust(ctx, quick, progress)
-    elif method in ("optuna-tpe", "optuna-nsga2", "optuna+ipopt"):
-        status["optuna"], candidates = _run_optuna(ctx, quick, progress)
-        best = _pick_best(ctx, candidates, "optuna")
-        if method == "optuna+ipopt":
-            seeds = candidates if status["optuna"]["trials_feasible"] else []
-            status["ipopt"], polished = _run_ipopt(ctx, quick, seeds, None)
-            polished_best = _pick_best(ctx, polished, "ipopt polish")
-            status["optuna_best"] = best
-            if polished_best is not None:
-                best = max([best, polished_best], key=lambda r: _score(ctx, r))
-    elif method == "ipopt":
-        status["ipopt"], candidates = _run_ipopt(ctx, quick, [list(study.initial)], progress)
-        best = _pick_best(ctx, candidates, "ipopt")
+    if entry.searches and study.robust is not None:
+        status, best, robust_record = _run_robust(ctx, entry, quick, progress)
+    else:
+        if entry.searches:
+            problem = study_problem(ctx, smooth=entry.gradient)
+        else:  # the start values as given: no batched metrics needed
+            variables = [VariableSpec(v.parameter, v.low, v.high, v.log) for v in study.variables]
+            problem = Problem(tuple(variables), (), (), None)
+        result = _optimise(ctx, entry, problem.with_starts([study.initial]), quick, progress)
+        status.update(result.record)
+        picks = [_pick_best(ctx, c.designs, c.source) for c in result.candidates]
+        if len(picks) > 1:
+            status[f"{result.candidates[0].source}_best"] = picks[0]  # beside the polished
+        found = [p for p in picks if p is not None]
+        best = max(found, key=lambda r: _score(ctx, r)) if found else None
     record = {
         "provenance": provenance(study, quick),
         "study": study.to_dict(),
@@ -673,7 +542,7 @@ def run_study(
     if study.robust is not None:
         record["robust"] = robust_record
     if study.compare.thesis_strategies:
-        optimised = best if method != "none" else None
+        optimised = best if entry.searches else None
         record["thesis_strategies"] = _strategies_record(ctx, optimised)
     record["seconds"] = time.perf_counter() - started
     write_json_atomic(study.results_dir / RESULT_FILE, record)
@@ -681,7 +550,11 @@ def run_study(
 
 
 def load_result(results_dir: Path) -> dict:
+    """The ``result.json`` of a results folder; missing or malformed is the user's error."""
     path = results_dir / RESULT_FILE
     if not path.exists():
-        raise ValueError(f"{path}: no result yet; run `swashlab study run` first")
-    return json.loads(path.read_text(encoding="utf-8"))
+        raise MissingFile(str(path), "", "no result yet; run `swashlab study run` first")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise FileError(str(path), "", f"not JSON ({exc.msg}, line {exc.lineno})") from None

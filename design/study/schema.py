@@ -28,8 +28,6 @@ import difflib
 import hashlib
 import math
 import re
-import tomllib
-import typing
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal, NamedTuple
@@ -44,28 +42,39 @@ from pydantic import (
     FiniteFloat,
     PlainValidator,
     PrivateAttr,
-    ValidationError,
     field_validator,
     model_validator,
 )
 
+from swashlab.design.analysis.registry import HARDWARE_LIMITS, REGISTRY
+from swashlab.design.limits import (
+    MAX_BATCH_SIZE,
+    MAX_ITER,
+    MAX_ROBUST_SAMPLES,
+    MAX_STARTS,
+    MAX_TRIALS,
+)
 from swashlab.design.loop.controller import (
     DESIGN_ALIASES,
     ControllerParameters,
     ControllerStructure,
 )
+from swashlab.design.optimise.registry import OPTIMISERS
+from swashlab.design.records import read_toml
 from swashlab.design.study.validation import (
     NEEDS_SCA,
     PARAMETER_NEEDS,
     FieldIssue,
-    dotted,
     error_message,
     parameter_message,
     short,
     table_at,
     table_keys,
     unknown_choice,
+    validate_file,
 )
+from swashlab.models.errors import BadInput, FileError
+from swashlab.models.parameter_files import file_overrides
 from swashlab.models.parameters import PlantParameters, thesis
 
 __all__ = [
@@ -87,6 +96,7 @@ __all__ = [
     "StudyInfo",
     "Variable",
     "load_study",
+    "read_toml",
     "resolve_limit",
 ]
 
@@ -94,39 +104,13 @@ __all__ = [
 # vocabulary
 # --------------------------------------------------------------------------------------------
 
-Method = Literal["none", "ipopt", "optuna-tpe", "optuna-nsga2", "optuna+ipopt"]
-METHODS: tuple[str, ...] = typing.get_args(Method)
-MULTI_OBJECTIVE_METHODS = ("optuna-tpe", "optuna-nsga2")
+METHODS: tuple[str, ...] = tuple(OPTIMISERS)
+Method = Literal[METHODS]  # type: ignore[valid-type]
+MULTI_OBJECTIVE_METHODS = tuple(n for n, e in OPTIMISERS.items() if e.multi_objective)
+ROBUST_METHODS = tuple(n for n, e in OPTIMISERS.items() if e.robust)
 Output = Literal["x_p", "x_R"]
-ObjectiveMetric = Literal[
-    "bandwidth_hz",
-    "upper_bandwidth_hz",
-    "peak_db",
-    "peak_hz",
-    "rise_time_s",
-    "settling_time_s",
-    "overshoot_pct",
-]
-ConstraintMetric = Literal[
-    "bandwidth_hz",
-    "upper_bandwidth_hz",
-    "peak_db",
-    "peak_hz",
-    "rise_time_s",
-    "settling_time_s",
-    "overshoot_pct",
-    "phase_deg_at_10hz",
-    "phase_margin_deg",
-    "gain_margin_db",
-    "stable",
-    "sine_spool_opening_m",
-    "sine_flow_l_per_min",
-    "sine_piston_travel_m",
-    "sine_sca_travel_m",
-    "step_spool_opening_m",
-    "step_flow_l_per_min",
-    "step_piston_travel_m",
-]
+ObjectiveMetric = Literal[REGISTRY.objective_metrics]  # type: ignore[valid-type]
+ConstraintMetric = Literal[REGISTRY.constraint_metrics]  # type: ignore[valid-type]
 
 
 class MetricInfo(NamedTuple):
@@ -137,42 +121,11 @@ class MetricInfo(NamedTuple):
     meaning: str
 
 
-_SINE = "peak for a 1 cm pilot sine at the rotor output's bandwidth frequency"
-_STEP = "peak for a 1 cm pilot step"
 METRICS: dict[str, MetricInfo] = {
-    "bandwidth_hz": MetricInfo(
-        "Hz", "channel", "first frequency where |G| drops 3 dB below |G(0)| (MATLAB bandwidth)"
-    ),
-    "upper_bandwidth_hz": MetricInfo(
-        "Hz", "channel", "highest frequency above which |G| stays 3 dB below |G(0)|"
-    ),
-    "peak_db": MetricInfo("dB", "channel", "resonant peak of |G| relative to |G(0)|"),
-    "peak_hz": MetricInfo("Hz", "channel", "frequency of the resonant peak"),
-    "rise_time_s": MetricInfo("s", "channel", "10-90 % rise time of the step response"),
-    "settling_time_s": MetricInfo("s", "channel", "2 % settling time of the step response"),
-    "overshoot_pct": MetricInfo("%", "channel", "step overshoot over the final value"),
-    "phase_deg_at_10hz": MetricInfo(
-        "deg", "channel", "phase at 10 Hz relative to the DC sign (negative = lag)"
-    ),
-    "phase_margin_deg": MetricInfo("deg", "loop", "phase margin of the loop broken at the valve"),
-    "gain_margin_db": MetricInfo("dB", "loop", "gain margin of the loop broken at the valve"),
-    "stable": MetricInfo("-", "loop", "closed loop is stable (no bounds: 'must be stable')"),
-    "sine_spool_opening_m": MetricInfo("m", "usage", f"spool opening |x_v|, {_SINE}"),
-    "sine_flow_l_per_min": MetricInfo("L/min", "usage", f"load flow |Q_L|, {_SINE}"),
-    "sine_piston_travel_m": MetricInfo("m", "usage", f"piston travel |x_p|, {_SINE}"),
-    "sine_sca_travel_m": MetricInfo("m", "usage", f"SCA travel |x_SCA|, {_SINE}"),
-    "step_spool_opening_m": MetricInfo("m", "usage", f"spool opening |x_v|, {_STEP}"),
-    "step_flow_l_per_min": MetricInfo("L/min", "usage", f"load flow |Q_L|, {_STEP}"),
-    "step_piston_travel_m": MetricInfo("m", "usage", f"piston travel |x_p|, {_STEP}"),
+    name: MetricInfo(REGISTRY[name].unit, REGISTRY[name].scope, REGISTRY[name].meaning)
+    for name in REGISTRY.constraint_metrics
 }
-assert set(METRICS) == set(typing.get_args(ConstraintMetric))
-
-HARDWARE_LIMITS: dict[str, tuple[str, Callable[[PlantParameters], float]]] = {
-    "valve_max_opening": ("m", lambda p: p.valve_max_opening),
-    "pump_share": ("L/min", lambda p: p.pump_flow / p.fca_count * 6e4),
-    "piston_half_stroke": ("m", lambda p: p.piston_half_stroke),
-}
-"""String upper limits of constraints: name -> (unit, value from the plant parameters)."""
+"""The metrics a study may name (:data:`~swashlab.design.analysis.registry.REGISTRY`'s)."""
 
 _NAME_RE = re.compile(r"[A-Za-z0-9_-]+")
 _URL_RE = re.compile(r"[A-Za-z][A-Za-z0-9+.-]*://.+")
@@ -184,7 +137,7 @@ def resolve_limit(value: float | str, params: PlantParameters) -> float:
     """A constraint bound as a number: floats pass, hardware-limit names read ``params``."""
     if isinstance(value, str):
         if value not in HARDWARE_LIMITS:
-            raise ValueError(f"unknown hardware limit {value!r}")
+            raise BadInput(f"unknown hardware limit {value!r}")
         return float(HARDWARE_LIMITS[value][1](params))
     return float(value)
 
@@ -194,14 +147,9 @@ def resolve_limit(value: float | str, params: PlantParameters) -> float:
 # --------------------------------------------------------------------------------------------
 
 
-class StudyError(ValueError):
-    """A study file problem, one line: ``<file>: <dotted.field.path>: <problem>``."""
-
-    def __init__(self, file: str, field: str, problem: str) -> None:
-        self.file, self.field = file, field
-        self.problem = " ".join(problem.split())
-        where = f"{file}: {field}: " if field else f"{file}: "
-        super().__init__(where + self.problem)
+StudyError = FileError
+"""A study, sweep or schedule file problem, one line: ``<file>: <dotted.field.path>: <problem>``
+(the name this module has always used for :class:`~swashlab.models.errors.FileError`)."""
 
 
 def _human(error: Mapping[str, Any]) -> tuple[tuple[str | int, ...], str]:
@@ -325,6 +273,7 @@ class Structure(_Table):
     prefilter: bool = False
 
     def build(self) -> ControllerStructure:
+        """The :class:`ControllerStructure` this table describes."""
         return ControllerStructure(**self.model_dump())
 
 
@@ -374,6 +323,7 @@ class Variable(_Table):
 
     @property
     def target(self) -> Literal["plant", "controller"]:
+        """Whether the variable is a plant or a controller parameter."""
         return "plant" if self.parameter in _PLANT_NAMES else "controller"
 
     @property
@@ -398,6 +348,7 @@ class Objective(_Table):
 
     @property
     def label(self) -> str:
+        """``metric(output)``, as printed."""
         return f"{self.metric}({self.output})"
 
 
@@ -442,6 +393,7 @@ class Constraint(_Table):
 
     @property
     def label(self) -> str:
+        """``metric(output)``, or the metric alone when it has no output."""
         return f"{self.metric}({self.output})" if self.output else self.metric
 
 
@@ -449,12 +401,12 @@ class Optimizer(_Table):
     """``[optimizer]``: the method and its budgets."""
 
     method: Method
-    trials: PositiveInt = 2000
-    batch_size: PositiveInt = 64
-    starts: PositiveInt = 8
-    max_iter: PositiveInt = 200
-    quick_trials: PositiveInt = 200
-    quick_starts: PositiveInt = 2
+    trials: Annotated[int, Field(ge=1, le=MAX_TRIALS)] = 2000
+    batch_size: Annotated[int, Field(ge=1, le=MAX_BATCH_SIZE)] = 64
+    starts: Annotated[int, Field(ge=1, le=MAX_STARTS)] = 8
+    max_iter: Annotated[int, Field(ge=1, le=MAX_ITER)] = 200
+    quick_trials: Annotated[int, Field(ge=1, le=MAX_TRIALS)] = 200
+    quick_starts: Annotated[int, Field(ge=1, le=MAX_STARTS)] = 2
 
     def trial_budget(self, quick: bool = False) -> int:
         """Optuna trials; ``quick`` (``--quick``) never exceeds the full budget."""
@@ -481,7 +433,7 @@ class Robust(_Table):
 
     ranges: dict[str, float | list[float]]
     vertices: bool = True
-    samples: Annotated[int, Field(ge=0)] = 16
+    samples: Annotated[int, Field(ge=0, le=MAX_ROBUST_SAMPLES)] = 16
     usage_at: Literal["guaranteed", "each_sample"] = "guaranteed"
     """Where the usage limits are read: at the guaranteed (worst-case) bandwidth on every
     sample, or at each sample's own bandwidth."""
@@ -558,6 +510,7 @@ class Study(_Table):
 
     @model_validator(mode="after")
     def _consistent(self) -> Study:
+        self._read_by_kind()
         structure = self.structure()
         method = self.optimizer.method
         seen: dict[str, int] = {}
@@ -599,8 +552,9 @@ class Study(_Table):
                 )
         params = self.plant_parameters()
         if self.robust is not None:
-            if self.optimizer.method not in ("optuna-tpe", "optuna+ipopt"):
-                raise FieldIssue(("robust",), "needs optimizer.method optuna-tpe or optuna+ipopt")
+            if self.optimizer.method not in ROBUST_METHODS:
+                needs = " or ".join(ROBUST_METHODS)
+                raise FieldIssue(("robust",), f"needs optimizer.method {needs}")
             for name, (lo, hi) in self.robust.box(params).items():
                 for end, value in (("lo", lo), ("hi", hi)):
                     try:
@@ -625,6 +579,28 @@ class Study(_Table):
                     )
         return self
 
+    def _read_by_kind(self) -> None:
+        """Every plant parameter the file sets, varies or samples is read by ``model.kind``."""
+        from swashlab.models.reads import unread
+
+        kind = self.model.kind
+        groups: list[tuple[tuple[str | int, ...], list[str]]] = [
+            (("model", "parameters"), list(self.model.parameters)),
+            *(
+                (("variables", i, "name"), [var.parameter])
+                for i, var in enumerate(self.variables)
+                if var.target == "plant"
+            ),
+        ]
+        if self.robust is not None:
+            groups.append((("robust", "ranges"), list(self.robust.ranges)))
+        for where, names in groups:
+            problem = unread(kind, names)
+            if problem is not None:
+                name, why = problem
+                loc = where if where[0] == "variables" else (*where, name)
+                raise FieldIssue(loc, f"{name}: {why}" if where[0] == "variables" else why)
+
     def _check_value(self, var: Variable, value: float, where: tuple[str | int, ...]) -> None:
         """A variable's bound must be a valid parameter value (signs, supply > tank)."""
         try:
@@ -646,13 +622,7 @@ class Study(_Table):
 
         ``base_dir`` anchors a relative ``results`` path (default: the current directory).
         """
-        if not isinstance(data, Mapping):
-            raise StudyError(source, "", f"a study must be a table, got {short(data)}")
-        try:
-            study = cls.model_validate(dict(data))
-        except ValidationError as exc:
-            loc, message = _human(exc.errors()[0])
-            raise StudyError(source, dotted(loc), message) from None
+        study = validate_file(cls, data, source, "study", _human)
         study._source = source
         study._base_dir = base_dir
         return study
@@ -736,37 +706,18 @@ class Study(_Table):
     resolve_limit = staticmethod(resolve_limit)
 
 
-def read_toml(path: str | Path, what: str = "study") -> tuple[dict, bytes]:
-    """(data, raw bytes) of a TOML file; every problem is one :class:`StudyError` line.
-
-    Shared by study, sweep and schedule files; ``what`` names the kind of file in messages.
-    """
-    label = str(path)
-    file = Path(path)
-    try:
-        raw = file.read_bytes()
-    except FileNotFoundError:
-        raise StudyError(label, "", f"no such {what} file") from None
-    except IsADirectoryError:
-        raise StudyError(label, "", f"is a directory, not a {what} file") from None
-    except OSError as exc:
-        raise StudyError(label, "", f"cannot read ({exc.strerror})") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise StudyError(label, "", f"not UTF-8 text (byte {exc.start})") from None
-    try:
-        return tomllib.loads(text), raw
-    except tomllib.TOMLDecodeError as exc:
-        message = str(exc)
-        match = re.search(r" \(at line (\d+), column (\d+)\)$", message)
-        if match:
-            line, detail = match[1], f"{message[: match.start()]}, column {match[2]}"
-        else:
-            line = str(max(1, text.count("\n") + (not text.endswith("\n"))))
-            detail = message.replace(" (at end of document)", " at end of file")
-        problem = f"invalid TOML ({detail[:1].lower()}{detail[1:]})"
-        raise StudyError(label, f"line {line}", problem) from None
+def _parameter_file(data: dict, folder: Path) -> dict:
+    """``[model] parameters = "FILE"`` (a parameter set, e.g. from ``swashlab identify``) as
+    the overrides table: the file's values that differ from the default, except the study's
+    design variables (the study sets those)."""
+    model = data.get("model")
+    if not isinstance(model, dict) or not isinstance(model.get("parameters"), str):
+        return data
+    variables = [v.get("name") for v in data.get("variables", []) if isinstance(v, dict)]
+    exclude = tuple(DESIGN_ALIASES.get(n, n) for n in variables if isinstance(n, str))
+    kind = model.get("kind") if model.get("kind") in ("2mass", "3mass") else None
+    values = file_overrides(model["parameters"], folder, exclude=exclude, kind=kind)
+    return {**data, "model": {**model, "parameters": values}}
 
 
 def load_study(path: str | Path) -> Study:
@@ -774,6 +725,7 @@ def load_study(path: str | Path) -> Study:
     label = str(path)
     file = Path(path)
     data, raw = read_toml(path, "study")
+    data = _parameter_file(data, file.parent)
     study = Study.from_dict(data, source=label, base_dir=file.parent)
     study._file_hash = hashlib.sha256(raw).hexdigest()
     return study

@@ -1,9 +1,12 @@
-"""Validation helpers shared by the study and sweep file schemas (:mod:`.study`, :mod:`.sweep`).
+"""Validation helpers shared by the study and sweep file schemas (:mod:`.schema`,
+:mod:`swashlab.design.robustness.sweep.schema`).
 
 Both files report every problem as one line ``<file>: <dotted.field>: <problem>``; these are
 the pieces that build it: an error a validator raises with its own sub-location
 (:class:`FieldIssue`), the short messages for pydantic's error kinds (:func:`error_message`),
-and which ``[structure]`` setting each controller parameter needs (:data:`PARAMETER_NEEDS`).
+the validation of a file's top table that turns the first one into that line
+(:func:`validate_file`), and which ``[structure]`` setting each controller parameter needs
+(:data:`PARAMETER_NEEDS`).
 
 >>> dotted(("variables", 0, "low"))
 'variables[0].low'
@@ -17,16 +20,19 @@ import difflib
 import re
 import typing
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, TypeVar
 
-from pydantic import BaseModel
+from pydantic import BaseModel, ValidationError
 
+from swashlab.design.limits import LIMITS, MAX_MESSAGE_CHARS
 from swashlab.design.loop.controller import ControllerStructure
+from swashlab.models.errors import BadInput, FileError
 
 __all__ = [
     "NEEDS_SCA",
     "PARAMETER_NEEDS",
     "FieldIssue",
+    "bounded",
     "dotted",
     "error_message",
     "parameter_message",
@@ -34,9 +40,11 @@ __all__ = [
     "table_at",
     "table_keys",
     "unknown_choice",
+    "validate_file",
 ]
 
 Loc = tuple[str | int, ...]
+Table = TypeVar("Table", bound=BaseModel)
 
 NEEDS_SCA = "an SCA (structure.sca, rotor_velocity_feedback or pressure_feedback)"
 """What a parameter or metric of the SCA actuator needs in ``[structure]``."""
@@ -76,7 +84,7 @@ A value the structure ignores is an error, not a silent no-op: the block it acts
 absent."""
 
 
-class FieldIssue(ValueError):
+class FieldIssue(BadInput):
     """Raised inside validators: ``loc`` is appended to where pydantic reports the error."""
 
     def __init__(self, loc: Loc, message: str) -> None:
@@ -145,6 +153,12 @@ def error_message(error: Mapping[str, Any]) -> tuple[Loc, str]:
         return loc, f"{simple[kind]}, got {short(value)}"
     if kind == "too_long":
         return loc, f"at most {ctx['max_length']} entries, got {ctx['actual_length']}"
+    if kind in ("less_than_equal", "less_than"):
+        bound = ctx["le"] if kind == "less_than_equal" else ctx["lt"]
+        limit = LIMITS.get(str(loc[-1]).removeprefix("quick_")) if loc else None
+        why = f" ({limit.reason})" if limit is not None and limit.value == bound else ""
+        word = "at most" if kind == "less_than_equal" else "below"
+        return loc, f"{word} {bound}{why}, got {short(value)}"
     if kind in ("greater_than_equal", "greater_than"):
         op, bound = (">=", ctx["ge"]) if kind == "greater_than_equal" else (">", ctx["gt"])
         return loc, f"must be {op} {bound}, got {short(value)}"
@@ -178,3 +192,56 @@ def _table_in(annotation: Any) -> type[BaseModel] | None:
         if found is not None:
             return found
     return None
+
+
+def validate_file(
+    model: type[Table],
+    data: Any,
+    source: str,
+    what: str,
+    human: Callable[[Mapping[str, Any]], tuple[Loc, str]] = error_message,
+) -> Table:
+    """``data`` (a file's parsed top table) validated as ``model``; the first problem is one
+    :class:`FileError` naming ``source`` and the field (``human`` words pydantic's errors)."""
+    if not isinstance(data, Mapping):
+        raise FileError(source, "", f"a {what} must be a table, got {short(data)}")
+    try:
+        return model.model_validate(dict(data))
+    except ValidationError as exc:
+        errors = exc.errors()
+        loc, message = human(errors[0])
+        raise FileError(source, dotted(loc), bounded(_typo(model, errors, message))) from None
+
+
+def _typo(model: type[BaseModel], errors: list, message: str) -> str:
+    """``message`` of the first error, with the unknown key that misspells a key named:
+    ``missing; unknown key 'hihg' there: did you mean 'high'?`` for a missing key, and
+    ``unknown key 'nme'; did you mean 'name'?`` for an unknown one."""
+    first = errors[0]
+    loc, parent = tuple(first["loc"]), tuple(first["loc"][:-1])
+    if not loc or not isinstance(loc[-1], str):
+        return message
+    if first["type"] == "missing":
+        unknown = [
+            e["loc"][-1]
+            for e in errors
+            if e["type"] == "extra_forbidden" and tuple(e["loc"][:-1]) == parent
+        ]
+        for name in unknown:
+            if difflib.get_close_matches(str(name), [loc[-1]], n=1, cutoff=0.6):
+                return f"{message}; unknown key {name!r} there: did you mean {loc[-1]!r}?"
+    if first["type"] == "extra_forbidden":
+        table = table_at(model, parent)
+        keys = table_keys(table) if table is not None else []
+        close = difflib.get_close_matches(loc[-1], keys, n=1, cutoff=0.6)
+        if close:
+            return f"unknown key {loc[-1]!r}; did you mean {close[0]!r}?"
+    return message
+
+
+def bounded(message: str, limit: int = MAX_MESSAGE_CHARS) -> str:
+    """``message`` on one line, cut to ``limit`` characters (a long value is summarised)."""
+    text = " ".join(message.split())
+    if len(text) <= limit:
+        return text
+    return text[: limit - 30].rstrip() + f"... ({len(text)} characters)"

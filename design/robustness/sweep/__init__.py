@@ -10,11 +10,11 @@ sample) and plots, all atomically.
 Two engines: ``"batch"`` is :class:`~swashlab.design.analysis.batch.BatchEvaluator` as it is;
 ``"fast"`` (default, about five times faster) is :class:`SweepEvaluator`, which computes only
 what a sweep reports, shares one eigen-decomposition of the closed loop per sample between the
-rotor channel's metrics (:mod:`swashlab.design.analysis.batch_metrics`' certified modal algorithm, so
-identical numbers), the usage amplitudes and the phase margin, and builds the matrices with
-compiled C (:mod:`swashlab.design.analysis.compiled`). They agree to 1e-9 (tests) except where
-BatchEvaluator's 90-point margin grid misses a gain crossover; the fast engine brackets every
-one and matches :func:`~swashlab.design.analysis.evaluation.evaluate`.
+rotor channel's metrics (the certified modal algorithm of
+:mod:`swashlab.design.analysis.batch_metrics`, so identical numbers), the usage amplitudes and the
+phase margin, and builds the matrices with compiled C (:mod:`swashlab.design.analysis.compiled`).
+They agree to 1e-9 (tests); both bracket every gain crossover of the phase margin with certified
+bounds and match :func:`~swashlab.design.analysis.evaluation.evaluate`.
 
 The modules, one job each: :mod:`.schema` (the file's tables), :mod:`.resolve` (design and
 ranges from study, gain table, inline values and ``--set``), :mod:`.spec` (:class:`Sweep`,
@@ -73,6 +73,7 @@ from swashlab.design.robustness.sweep.summary import (
     json_number,
     load_summary,
     matches,
+    plot_files,
     summary_markdown,
     summary_rows,
     write_summary,
@@ -108,6 +109,7 @@ __all__ = [
     "load_sweep",
     "matches",
     "metric_columns",
+    "plot_files",
     "plot_heatmap",
     "run_sweep",
     "sample_unit",

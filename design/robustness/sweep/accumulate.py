@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from swashlab.design.analysis.registry import REGISTRY
 from swashlab.design.robustness.sweep.constraints import constraint_rows, meets_constraints
 from swashlab.design.robustness.sweep.plots import HISTOGRAMS
 from swashlab.design.robustness.sweep.summary import SUMMARY_METRICS
@@ -19,7 +20,7 @@ from swashlab.design.robustness.sweep.summary import SUMMARY_METRICS
 if TYPE_CHECKING:
     from swashlab.design.robustness.sweep.spec import Sweep
 
-__all__ = ["Accumulator", "WorstCase", "parquet_schema", "record_batch"]
+__all__ = ["Accumulator", "WorstCase", "chunk_columns", "parquet_schema", "record_batch"]
 
 
 class WorstCase:
@@ -30,6 +31,7 @@ class WorstCase:
         self.value, self.sample, self.parameters = math.nan, None, {}
 
     def update(self, values, mask, params, first: int, names: Sequence[str]) -> None:
+        """Take in a chunk: ``mask`` marks its stable samples, ``first`` is its first number."""
         idx = np.flatnonzero(mask & ~np.isnan(values))
         if not idx.size:
             return
@@ -42,6 +44,7 @@ class WorstCase:
             self.parameters = {n: float(params[j, k]) for k, n in enumerate(names)}
 
     def to_dict(self) -> dict[str, Any]:
+        """The worst value, its sample number and parameters, for ``summary.json``."""
         return {"value": self.value, "sample": self.sample, "parameters": self.parameters}
 
 
@@ -53,7 +56,7 @@ def parquet_schema(columns: Sequence[str], names: Sequence[str], precision: str)
     fields = [pa.field("sample", pa.int64())]
     fields += [pa.field(n, pa.float64()) for n in names]
     for key in (*columns, "meets_constraints"):
-        boolean = key in ("stable", "meets_constraints") or key.endswith(".has_peak")
+        boolean = key == "meets_constraints" or REGISTRY.is_flag(key)
         fields.append(pa.field(key, pa.bool_() if boolean else real))
     return pa.schema(fields)
 

@@ -13,16 +13,14 @@ precision) and the folder goes.
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import tempfile
 from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from swashlab.design.records import to_jsonable, write_json_atomic
+from swashlab.design.records import atomic_path, to_jsonable, write_json_atomic
 from swashlab.design.robustness.sweep.accumulate import record_batch
 
 if TYPE_CHECKING:
@@ -88,6 +86,7 @@ class Parts:
         self.schema = schema  # the parts' own: metrics in float64
 
     def path(self, index: int) -> Path:
+        """The file of part ``index``."""
         return self.folder / f"part-{index:06d}.parquet"
 
     def stored(self) -> int:
@@ -126,10 +125,8 @@ class Parts:
 
         table = pa.Table.from_batches([record_batch(self.schema, columns)])
         table = table.replace_schema_metadata({_FALLBACKS: json.dumps(fallbacks)})
-        path = self.path(index)
-        tmp = path.with_name(path.name + ".tmp")
-        pq.write_table(table, tmp, compression="zstd")
-        os.replace(tmp, path)
+        with atomic_path(self.path(index)) as tmp:
+            pq.write_table(table, tmp, compression="zstd")
         write_json_atomic(
             self.folder / PROGRESS_FILE, {"fingerprint": self.fingerprint, "chunks": chunks}
         )
@@ -138,20 +135,17 @@ class Parts:
         """``target`` from parts 0..``chunks``-1, one row group each in ``schema``, atomically."""
         import pyarrow.parquet as pq
 
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-        os.close(fd)
-        tmp = Path(tmp_name)
-        try:
-            with pq.ParquetWriter(tmp, schema, compression="zstd") as writer:
-                for index in range(chunks):
-                    table = pq.read_table(self.path(index))
-                    columns = {name: table.column(name).to_numpy() for name in schema.names}
-                    writer.write_batch(record_batch(schema, columns))
-            os.replace(tmp, target)
-        finally:
-            tmp.unlink(missing_ok=True)
+        with (
+            atomic_path(target) as tmp,
+            pq.ParquetWriter(tmp, schema, compression="zstd") as writer,
+        ):
+            for index in range(chunks):
+                table = pq.read_table(self.path(index))
+                columns = {name: table.column(name).to_numpy() for name in schema.names}
+                writer.write_batch(record_batch(schema, columns))
 
     def remove(self) -> None:
+        """Delete the parts folder (once the samples file is complete)."""
         shutil.rmtree(self.folder, ignore_errors=True)
 
 

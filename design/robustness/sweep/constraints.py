@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from swashlab.design.analysis.registry import REGISTRY
 from swashlab.design.robustness.sweep.schema import PLANT
 from swashlab.design.study.schema import HARDWARE_LIMITS, Constraint
 
@@ -50,8 +51,6 @@ def meets_constraints(
     sweep: Sweep, out: Mapping[str, np.ndarray], values: np.ndarray
 ) -> tuple[np.ndarray, list[np.ndarray]]:
     """(meets every constraint, per-constraint satisfied) — ``StudyContext.check`` on arrays."""
-    from swashlab.design.study.run import batch_key
-
     stable = np.asarray(out["stable"], dtype=bool)
     ok = stable.copy()
     each = []
@@ -59,7 +58,8 @@ def meets_constraints(
         if c.metric == "stable":
             sat = stable
         else:
-            sat = within_bounds(np.asarray(out[batch_key(c.metric, c.output)], float), low, high)
+            key = REGISTRY.batch_key(c.metric, c.output)
+            sat = within_bounds(np.asarray(out[key], float), low, high)
         ok &= sat
         each.append(sat)
     return ok, each
@@ -67,14 +67,12 @@ def meets_constraints(
 
 def constraint_rows(sweep, out, values, i, each) -> list[dict[str, Any]]:
     """Sample ``i``'s value, bounds and verdict for every constraint (the nominal's table)."""
-    from swashlab.design.study.run import batch_key
-
     rows = []
     for (c, low, high), sat in zip(constraint_limits(sweep, values[i : i + 1]), each, strict=True):
         value = (
             float(out["stable"][i])
             if c.metric == "stable"
-            else float(out[batch_key(c.metric, c.output)][i])
+            else float(out[REGISTRY.batch_key(c.metric, c.output)][i])
         )
         hi = None if high is None else float(np.ravel(high)[0])
         rows.append(

@@ -11,9 +11,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from swashlab.design.robustness.sweep.channels import CHANNEL_KEYS
+from swashlab.design.analysis.registry import REGISTRY
 from swashlab.design.robustness.sweep.evaluator import SweepEvaluator
 from swashlab.design.study.validation import unknown_choice
+from swashlab.models.errors import BadInput
 
 if TYPE_CHECKING:
     from swashlab.design.robustness.sweep.spec import Sweep
@@ -25,29 +26,22 @@ def extra_outputs(sweep: Sweep) -> tuple[list[str], list[str]]:
     """Channels and phase outputs the constraints need beyond the rotor channel."""
     channels, phase = [], []
     for c in sweep.constraints:
-        if c.output and c.metric in ("bandwidth_hz", "upper_bandwidth_hz", "peak_db", "peak_hz"):
+        needs = REGISTRY.sweep_outputs(c.metric)
+        if c.output and needs == "frequency":
             channels.append(c.output)
-        if c.metric == "phase_deg_at_10hz":
+        if needs == "phase":
             phase.append(c.output)
     return list(dict.fromkeys(channels)), list(dict.fromkeys(phase))
 
 
 def metric_columns(sweep: Sweep) -> tuple[str, ...]:
-    """The metric columns every engine stores for ``sweep``."""
-    from swashlab.design.analysis.batch import USAGE
-
-    channels, phase = extra_outputs(sweep)
-    keys = ["stable", "max_real_pole"]
-    for ch in dict.fromkeys(("x_R", *channels)):
-        keys += [f"{ch}.{k}" for k in CHANNEL_KEYS]
-    keys += [f"{o}.phase_deg" for o in phase]
-    keys.append("phase_margin_deg")
+    """The metric columns every engine stores for ``sweep`` (the registry's, in its order)."""
     from swashlab.design.loop.architecture import controlled_linear_model
 
+    channels, phase = extra_outputs(sweep)
     model = controlled_linear_model(sweep.design.kind, sweep.design.structure)
     outputs = {s.name for s in model.outputs}
-    keys += [f"sine.{key}" for signal, key in USAGE.items() if signal in outputs]
-    return tuple(keys)
+    return REGISTRY.sweep_columns(("x_R", *channels), phase, outputs)
 
 
 class Engine:
@@ -80,7 +74,7 @@ class Engine:
             )
             self.compiled, self.reason = False, "BatchEvaluator: interpreted Function.map"
         else:
-            raise ValueError(f"engine: {unknown_choice(engine, ('fast', 'batch'))}")
+            raise BadInput(f"engine: {unknown_choice(engine, ('fast', 'batch'))}")
         self.columns = list(metric_columns(sweep))
         self.usage_frequency_hz = sweep.usage_frequency_hz
         self.seconds = {"matrices": 0.0, "metrics": 0.0}

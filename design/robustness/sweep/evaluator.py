@@ -8,24 +8,28 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from swashlab.design.analysis import batch_metrics as bm
+from swashlab.design.analysis import metrics
+from swashlab.design.analysis.batch import BatchEvaluator, value_matrix, variable_index
+from swashlab.design.analysis.batch_metrics import channel_metrics
+from swashlab.design.analysis.compiled import batch_function
+from swashlab.design.analysis.contract import Evaluator
 from swashlab.design.analysis.evaluation import Design
-from swashlab.design.analysis.modal import phase_margins_from_t
-from swashlab.design.robustness.sweep.channels import (
-    CHANNEL_KEYS,
-    ModalStack,
-    channel_metrics,
-    dc_gain,
-    phase_from_dc,
-)
+from swashlab.design.analysis.modal import ModalStack, dc_gain, phase_from_dc, phase_margins_from_t
+from swashlab.design.analysis.registry import REGISTRY
+from swashlab.design.analysis.threads import one_blas_thread
+from swashlab.design.loop.architecture import controlled_linear_model
+from swashlab.design.robustness.sweep.channels import CHANNEL_KEYS
+from swashlab.models.plants import rotor_output
+from swashlab.models.units import M3_PER_S_TO_L_PER_MIN
 
 __all__ = ["SweepEvaluator"]
 
 
-class SweepEvaluator:
+class SweepEvaluator(Evaluator):
     """Sweep metrics of one design at many values of ``variables``, one eig per sample.
 
-    Keys (as :class:`~swashlab.design.analysis.batch.BatchEvaluator`): ``stable``, ``max_real_pole``,
+    Keys (as :class:`~swashlab.design.analysis.batch.BatchEvaluator`): ``stable``,
+    ``max_real_pole``,
     ``x_R.<dc_gain|bandwidth_hz|upper_bandwidth_hz|peak_db|peak_hz|has_peak>`` (and ``x_p.*``
     when ``channels`` asks), ``<output>.phase_deg`` for ``phase`` outputs,
     ``phase_margin_deg``, ``sine.*`` usage. ``seconds`` accumulates the time spent on the
@@ -46,9 +50,6 @@ class SweepEvaluator:
     ) -> None:
         import casadi as ca
 
-        from swashlab.design.analysis.batch import USAGE, variable_index
-        from swashlab.design.analysis.compiled import batch_function
-        from swashlab.design.loop.architecture import controlled_linear_model
 
         self.design = design
         self.model = controlled_linear_model(design.kind, design.structure)
@@ -56,12 +57,12 @@ class SweepEvaluator:
         self.variables = tuple(variables)
         self.index = variable_index(self.model.parameter_names, variables)
         self.base = self.model.parameter_vector(design.params, design.controller.vector())
-        self.rotor = "x_p" if design.kind == "1mass" else "x_R"
+        self.rotor = rotor_output(design.kind)
         self.channels = tuple(dict.fromkeys((self.rotor, *channels)))
         self.phase = tuple(phase)
         self.usage_frequency_hz = usage_frequency_hz
         out_names = [s.name for s in self.model.outputs]
-        self.usage = {s: k for s, k in USAGE.items() if s in out_names} if usage else {}
+        self.usage = {s: k for s, k in REGISTRY.usage.items() if s in out_names} if usage else {}
         self.margins = margins
         rows = list(dict.fromkeys((*self.channels, *self.phase, *self.usage)))
         self.rows = {name: i for i, name in enumerate(rows)}
@@ -102,6 +103,7 @@ class SweepEvaluator:
 
     @property
     def compiled(self) -> bool:
+        """Whether the matrices come from compiled C (else the CasADi virtual machine)."""
         return self.function.compiled
 
     @property
@@ -118,21 +120,18 @@ class SweepEvaluator:
 
     @property
     def keys(self) -> tuple[str, ...]:
+        """The keys of :meth:`evaluate`'s dict, in order."""
         keys = ["stable", "max_real_pole"]
         for ch in self.channels:
             keys += [f"{ch}.{k}" for k in CHANNEL_KEYS]
         keys += [f"{o}.phase_deg" for o in self.phase]
         if self.margins:
             keys.append("phase_margin_deg")
-        from swashlab.design.analysis.batch import USAGE
-
-        keys += [f"sine.{USAGE[s]}" for s in self.usage]
+        keys += [f"sine.{k}" for k in self.usage.values()]
         return tuple(keys)
 
     def matrices(self, values: np.ndarray) -> dict[str, np.ndarray]:
         """The closed loop's A, b (x_i), C/d rows, and the loop-break vectors, per sample."""
-        from swashlab.design.analysis.batch import value_matrix
-
         values = value_matrix(values, self.variables)
         y = self.function(values)
         N, n, m = y.shape[0], self.n, len(self.rows)
@@ -147,6 +146,7 @@ class SweepEvaluator:
             "d_cmd": y[:, lay["d_cmd"]][:, 0],
         }
 
+    @one_blas_thread
     def evaluate(self, values: np.ndarray, *, chunk: int = 4096) -> dict[str, np.ndarray]:
         """Metrics of every row of ``values`` (N × len(variables))."""
         values = np.atleast_2d(np.asarray(values, dtype=float))
@@ -175,8 +175,6 @@ class SweepEvaluator:
     # --- metrics ----------------------------------------------------------------------------
     def metrics(self, m: dict[str, np.ndarray], values: np.ndarray) -> dict[str, np.ndarray]:
         """Metrics from the matrices of :meth:`matrices` (``values``: the rows they came from)."""
-        from swashlab.design.analysis.batch import L_PER_MIN, MODAL_COND_MAX, USAGE
-
         clock = [time.perf_counter()]
 
         def lap(key: str) -> None:
@@ -185,44 +183,28 @@ class SweepEvaluator:
                 self.seconds[key] = self.seconds.get(key, 0.0) + clock[-1] - clock[-2]
 
         A, b = m["A"], m["b"]
-        N, n = A.shape[0], A.shape[1]
-        lam, V = np.linalg.eig(A)
-        max_re = lam.real.max(axis=1)
-        stable = max_re < -bm.STABILITY_RTOL * np.abs(lam).max(axis=1)
-        Vinv, good = bm.batched_inverse(V)
-        kappa = np.full(N, np.inf)
-        kappa[good] = bm.frobenius_norms(V[good]) * bm.frobenius_norms(Vinv[good]) / n
-        modal_ok = good & (kappa <= bm.KAPPA_MAX)
-        # residues of every output row at once: r = (c v_k)(w_k b)
-        wb = (Vinv @ b[:, :, None])[:, :, 0]
-        residues = (m["C"] @ V) * wb[:, None, :]
-        modal = ModalStack(A, lam, residues, direct=~(kappa * n < MODAL_COND_MAX))
-        out: dict[str, np.ndarray] = {"stable": stable, "max_real_pole": max_re}
+        modal = ModalStack(A)
+        stable = modal.stable
+        residues = modal.residues(b, m["C"])  # every output row at once
+        out: dict[str, np.ndarray] = {"stable": stable, "max_real_pole": modal.max_real_pole}
         lap("eig")
         for ch in self.channels:
             row = self.rows[ch]
             fm, robust = channel_metrics(
-                A,
-                b,
-                m["C"][:, row, :],
-                m["d"][:, row],
-                lam,
-                residues[:, row, :],
-                stable,
-                modal_ok,
+                modal, b, m["C"][:, row, :], m["d"][:, row], r=residues[:, row, :]
             )
             for key in CHANNEL_KEYS:
                 out[f"{ch}.{key}"] = fm[key]
-            self._fell_back("robust_channel", robust)
+            self._fell_back("robust_channel", robust.size)
         for o in self.phase:
             row = self.rows[o]
             c, d = m["C"][:, row, :], m["d"][:, row]
             dc = out[f"{o}.dc_gain"] if f"{o}.dc_gain" in out else dc_gain(A, b, c, d)
-            phase = phase_from_dc(modal, row, b, c, d, dc)
+            phase = phase_from_dc(modal, residues[:, row, :], b, c, d, dc)
             out[f"{o}.phase_deg"] = np.where(stable, phase, np.nan)
         lap("channels")
         if self.margins:
-            out["phase_margin_deg"] = self._phase_margin(m, values, lam, V, Vinv, stable, modal_ok)
+            out["phase_margin_deg"] = self._phase_margin(m, values, modal)
             lap("phase_margin")
         if self.usage:
             f_b = out[f"{self.rotor}.bandwidth_hz"]
@@ -232,15 +214,17 @@ class SweepEvaluator:
             w = 2 * np.pi * np.where(ok, f_b, 1.0)
             for signal in self.usage:
                 row = self.rows[signal]
-                g = modal.response(row, b, m["C"][:, row, :], m["d"][:, row], w)
+                g = modal.response(residues[:, row, :], b, m["C"][:, row, :], m["d"][:, row], w)
                 g = np.abs(g) * 0.01
                 if signal == "Q_L":
-                    g = g * L_PER_MIN
-                out[f"sine.{USAGE[signal]}"] = np.where(ok, g, np.nan)
+                    g = g * M3_PER_S_TO_L_PER_MIN
+                out[f"sine.{self.usage[signal]}"] = np.where(ok, g, np.nan)
             lap("usage")
         return out
 
-    def _phase_margin(self, m, values, lam, V, Vinv, stable, modal_ok) -> np.ndarray:
+    def _phase_margin(
+        self, m: dict[str, np.ndarray], values: np.ndarray, modal: ModalStack
+    ) -> np.ndarray:
         """Phase margin of L = −x_v_cmd/x_v_break from the closed loop's modal form.
 
         With T = c_cmd (sI − A)⁻¹ b_brk/(1 − d)² + d/(1 − d), the closed-loop transfer from a
@@ -250,6 +234,7 @@ class SweepEvaluator:
         """
         N = values.shape[0]
         pm = np.full(N, np.nan)
+        stable, modal_ok = modal.stable, modal.modal_ok
         if not self._margin_via_closed_loop:
             return np.where(stable, self._batch_margin(values), np.nan)
         g = 1.0 / (1.0 - m["d_cmd"])
@@ -259,10 +244,9 @@ class SweepEvaluator:
         if fast.any():
             every = bool(fast.all())
             sel = slice(None) if every else np.flatnonzero(fast)
-            cv = (m["c_cmd"][sel][:, None, :] @ V[sel])[:, 0, :]
-            wb = (Vinv[sel] @ m["b_brk"][sel][:, :, None])[:, :, 0]
-            r = cv * wb * (g[sel] ** 2)[:, None]
-            value, failed = phase_margins_from_t(lam[sel], r, dd[sel])
+            r = modal.residues(m["b_brk"], m["c_cmd"][:, None, :], sel)[:, 0, :]
+            r = r * (g[sel] ** 2)[:, None]
+            value, failed = phase_margins_from_t(modal.lam[sel], r, dd[sel])
             pm[sel] = value
             exact += list(np.arange(N)[sel][failed])
         for i in exact:
@@ -271,8 +255,6 @@ class SweepEvaluator:
         return pm
 
     def _exact_margin(self, row: np.ndarray) -> float:
-        from swashlab.design.analysis import metrics
-
         p = self.base.copy()
         p[self.index] = row
         a, b, c, d = (np.array(x, dtype=float) for x in self.broken.abcd(p))
@@ -281,8 +263,6 @@ class SweepEvaluator:
         return metrics.loop_margins(a, -b[:, i], c[o, :], -d[o, i]).phase_margin_deg
 
     def _batch_margin(self, values: np.ndarray) -> np.ndarray:
-        from swashlab.design.analysis.batch import BatchEvaluator
-
         if self._batch is None:
             d = self.design
             self._batch = BatchEvaluator(

@@ -9,11 +9,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from swashlab.design.analysis.registry import REGISTRY
 from swashlab.design.records import save_figure_atomic
 from swashlab.design.robustness.sweep.engine import metric_columns
 from swashlab.design.robustness.sweep.schema import canonical
 from swashlab.design.robustness.sweep.summary import SAMPLES_FILE, write_summary
 from swashlab.design.study.validation import unknown_choice
+from swashlab.models.errors import BadInput
 
 if TYPE_CHECKING:
     from swashlab.design.robustness.sweep.spec import Sweep
@@ -42,17 +44,17 @@ HISTOGRAMS = (
 def check_heatmap(sweep: Sweep, heatmap: Sequence[str]) -> tuple[str, str, str]:
     """``(metric, x, y)`` checked against the sweep's columns; a ValueError names the problem."""
     if len(heatmap) != 3:
-        raise ValueError("--heatmap: expected METRIC PARAM_X PARAM_Y")
+        raise BadInput("--heatmap: expected METRIC PARAM_X PARAM_Y")
     metric, px, py = heatmap
     columns = [k for k in metric_columns(sweep) if k != "stable"]
     if metric not in columns:
-        raise ValueError(f"--heatmap: {unknown_choice(metric, columns, 'metric ')}")
+        raise BadInput(f"--heatmap: {unknown_choice(metric, columns, 'metric ')}")
     names = list(sweep.variables)
     for p in (px, py):
         if canonical(p) not in names:
-            raise ValueError(f"--heatmap: {unknown_choice(p, names, 'swept parameter ')}")
+            raise BadInput(f"--heatmap: {unknown_choice(p, names, 'swept parameter ')}")
     if canonical(px) == canonical(py):
-        raise ValueError("--heatmap: PARAM_X and PARAM_Y must differ")
+        raise BadInput("--heatmap: PARAM_X and PARAM_Y must differ")
     return metric, canonical(px), canonical(py)
 
 
@@ -159,7 +161,7 @@ def plot_heatmap(
         cmap="viridis",
         interpolation="nearest",
     )
-    fig.colorbar(mesh, ax=ax, label=f"median {metric}")
+    fig.colorbar(mesh, ax=ax, label=f"median {REGISTRY.label(metric)}")
     nx, ny = ranges[px]["nominal"], ranges[py]["nominal"]
     ax.plot([nx], [ny], marker="+", color="w", ms=12, mew=2, label="nominal")
     ax.set_xlabel(f"{px} [{ranges[px]['unit']}]")

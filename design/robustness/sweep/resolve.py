@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from swashlab.design.analysis.evaluation import Design
+from swashlab.design.analysis.registry import REGISTRY
 from swashlab.design.loop.controller import DESIGN_ALIASES, ControllerParameters
 from swashlab.design.robustness.sweep.schema import (
     CONTROLLER,
@@ -25,7 +26,9 @@ from swashlab.design.robustness.sweep.schema import (
 )
 from swashlab.design.study.schema import METRICS, Constraint, Structure, StudyError, load_study
 from swashlab.design.study.validation import PARAMETER_NEEDS, parameter_message
+from swashlab.models.errors import MissingFile
 from swashlab.models.parameters import thesis
+from swashlab.models.reads import unread
 
 __all__ = [
     "apply_overrides",
@@ -77,12 +80,12 @@ def resolve_design(
     if table.study is not None:
         path = base / table.study
         if not path.is_file():
-            raise StudyError(source, "design.study", f"no such study file {str(path)!r}")
+            raise MissingFile(source, "design.study", f"no such study file {str(path)!r}")
         study = load_study(path)
         try:
             record = load_result(study.results_dir)
-        except ValueError:
-            raise StudyError(
+        except ValueError:  # none yet (NotFound), or not JSON
+            raise MissingFile(
                 source,
                 "design.study",
                 f"no result at {study.results_dir}; run `swashlab study run {path}` first",
@@ -121,6 +124,10 @@ def resolve_design(
             raise StudyError(source, f"design.values.{alias}", f"needs {need[1]}")
     plant = {k: v for k, v in values.items() if k in PLANT}
     controller = {k: v for k, v in values.items() if k in CONTROLLER}
+    problem = unread(table.kind, plant)  # type: ignore[arg-type]
+    if problem is not None:
+        alias = next(k for k in table.values if canonical(k) == problem[0])
+        raise StudyError(source, f"design.values.{alias}", problem[1])
     try:
         params = thesis(**plant)
         gains = ControllerParameters.default(**controller)
@@ -152,6 +159,10 @@ def apply_overrides(design: Design, overrides: Mapping[str, float], source: str)
         need = PARAMETER_NEEDS.get(name)
         if need is not None and not need[0](design.structure):
             raise StudyError(source, where, f"needs {need[1]}")
+    problem = unread(design.kind, plant)
+    if problem is not None:
+        written = next(k for k in overrides if canonical(k) == problem[0])
+        raise StudyError(source, f"--set {written}", problem[1])
     try:
         params = design.params.replace(**plant)
         gains = design.controller.replace(**controller)
@@ -163,10 +174,14 @@ def apply_overrides(design: Design, overrides: Mapping[str, float], source: str)
 
 
 def resolve_ranges(plan: SweepFile, design: Design, source: str) -> dict[str, tuple[float, float]]:
+    """The ``[low, high]`` of each swept parameter (``pct`` ranges about the design's value)."""
     out: dict[str, tuple[float, float]] = {}
     for written, spec in plan.ranges.items():
         name = canonical(written)
         where = f"ranges.{written}"
+        problem = unread(design.kind, [name] if name in PLANT else [])
+        if problem is not None:
+            raise StudyError(source, where, problem[1])
         nominal = parameter_value(design, name)
         if spec.pct is not None and nominal == 0.0:
             raise StudyError(
@@ -211,16 +226,15 @@ def _invalid(design: Design, values: dict[str, float]) -> str:
 def check_sweepable(
     constraints: Sequence[Constraint], design: Design, source: str, field: str
 ) -> None:
-    from swashlab.design.study.run import batch_key
-
+    """Reject constraints the sweep engines cannot evaluate, naming the file and field."""
     for i, c in enumerate(constraints):
         where = f"{field}[{i}].metric" if field == "constraints" else field
-        if c.metric != "stable" and batch_key(c.metric, c.output) is None:
+        if c.metric != "stable" and REGISTRY.batch_key(c.metric, c.output) is None:
             raise StudyError(
                 source,
                 where,
                 f"{c.label} is not available in a sweep (batched metrics only: "
-                f"{', '.join(m for m in METRICS if batch_key(m, 'x_R') or m == 'stable')})"
+                f"{', '.join(m for m in METRICS if REGISTRY.batch_key(m, 'x_R'))})"
                 + ("; give [[constraints]] in the sweep file" if field != "constraints" else ""),
             )
         if c.metric == "sine_sca_travel_m" and not design.structure.has_sca_actuator:

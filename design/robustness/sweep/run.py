@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from swashlab.design.analysis.threads import one_blas_thread
 from swashlab.design.robustness.sweep.accumulate import Accumulator, chunk_columns, parquet_schema
 from swashlab.design.robustness.sweep.checkpoint import Parts, fingerprint, part_columns
 from swashlab.design.robustness.sweep.engine import Engine
@@ -32,6 +33,7 @@ from swashlab.design.robustness.sweep.summary import (
     SUMMARY_METRICS,
     write_summary,
 )
+from swashlab.models.errors import BadInput
 
 __all__ = ["run_sweep"]
 
@@ -48,7 +50,8 @@ def _percentiles(values: np.ndarray) -> dict[str, float]:
 
 def _evaluated(items: Iterator[tuple], engine: Engine, threads: int) -> Iterator[tuple]:
     """``(item, (metrics, fallbacks))`` in order; with ``threads`` > 1 a few chunks are in
-    flight at once (numpy's LAPACK and ufunc loops and the compiled matrices release the GIL)."""
+    flight at once (numpy's LAPACK and ufunc loops and the compiled matrices release the GIL),
+    with BLAS on one thread meanwhile: the pool uses the cores, BLAS does not as well."""
     if threads <= 1:
         for item in items:
             yield item, engine.evaluate(item[-1])
@@ -56,7 +59,7 @@ def _evaluated(items: Iterator[tuple], engine: Engine, threads: int) -> Iterator
     from collections import deque
     from concurrent.futures import ThreadPoolExecutor
 
-    with ThreadPoolExecutor(max_workers=threads) as pool:
+    with one_blas_thread(), ThreadPoolExecutor(max_workers=threads) as pool:
         pending: deque = deque()
         try:
             for item in items:
@@ -103,7 +106,7 @@ def run_sweep(
     """
     for label, value in (("chunk", chunk), ("threads", threads)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"{label}: must be a positive integer, got {value!r}")
+            raise BadInput(f"{label}: must be a positive integer, got {value!r}")
     hm = check_heatmap(sweep, heatmap) if heatmap is not None else default_heatmap(sweep)
     started = time.perf_counter()
     cpu_started = time.process_time()

@@ -9,6 +9,7 @@ import numpy as np
 
 from swashlab.design.robustness.sweep.schema import SAMPLERS
 from swashlab.design.study.validation import unknown_choice
+from swashlab.models.errors import BadInput
 
 __all__ = ["sample_unit", "scale_unit"]
 
@@ -34,7 +35,7 @@ def sample_unit(
     ``numpy.random.default_rng(seed)``.
     """
     if sampler not in SAMPLERS:
-        raise ValueError(f"sampler: {unknown_choice(sampler, SAMPLERS)}")
+        raise BadInput(f"sampler: {unknown_choice(sampler, SAMPLERS)}")
     if sampler == "sobol":
         engine = _qmc("sobol", d, seed)
         with warnings.catch_warnings():

@@ -22,6 +22,7 @@ from pydantic import (
     model_validator,
 )
 
+from swashlab.design.limits import MAX_GRID_POINTS, MAX_SWEEP_SAMPLES
 from swashlab.design.loop.controller import (
     DESIGN_ALIASES,
     ControllerParameters,
@@ -56,7 +57,7 @@ __all__ = [
 
 Sampler = Literal["grid", "vertices", "sobol", "lhs", "montecarlo"]
 SAMPLERS: tuple[str, ...] = typing.get_args(Sampler)
-MAX_ROWS = 10_000_000
+MAX_ROWS = MAX_SWEEP_SAMPLES
 """The most samples a sweep may draw (a grid or vertex count above it is refused)."""
 PLANT = PlantParameters.names()
 """Plant parameter names a sweep can set or vary."""
@@ -81,12 +82,14 @@ class RangeSpec(NamedTuple):
     pct: float | None
 
     def resolve(self, nominal: float) -> tuple[float, float]:
+        """``(low, high)``: as given, or ``nominal`` ± ``pct`` per cent."""
         if self.pct is None:
             return float(self.low), float(self.high)  # type: ignore[arg-type]
         a, b = nominal * (1.0 - self.pct / 100.0), nominal * (1.0 + self.pct / 100.0)
         return (min(a, b), max(a, b))
 
     def to_toml(self) -> Any:
+        """The range as written in a sweep file."""
         return [self.low, self.high] if self.pct is None else {"pct": self.pct}
 
 
@@ -141,7 +144,7 @@ class SweepInfo(_Table):
     seed: Annotated[int, Field(ge=0)] = 0
     samples: Annotated[int, Field(ge=1, le=MAX_ROWS)] = 10_000
     sampler: Sampler = "sobol"
-    grid_points: Annotated[int, Field(ge=2)] = 5
+    grid_points: Annotated[int, Field(ge=2, le=MAX_GRID_POINTS)] = 5
     results: ResultsFolder = None
     precision: Literal["float32", "float64"] = "float32"
     usage_frequency_hz: Annotated[FiniteFloat, Field(gt=0)] | None = None
@@ -229,6 +232,7 @@ class SweepFile(_Table):
         return value
 
     def to_dict(self) -> dict[str, Any]:
+        """The plan as plain data (what is recorded and fingerprinted)."""
         data = self.model_dump(mode="json", exclude_none=True, exclude={"ranges"})
         data["ranges"] = {k: v.to_toml() for k, v in self.ranges.items()}
         return data

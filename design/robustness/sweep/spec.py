@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import ValidationError
 
 from swashlab.design.analysis.evaluation import Design
 from swashlab.design.robustness.sweep.resolve import (
@@ -23,7 +22,8 @@ from swashlab.design.robustness.sweep.resolve import (
 )
 from swashlab.design.robustness.sweep.schema import MAX_ROWS, SweepFile, issue_message
 from swashlab.design.study.schema import Constraint, StudyError, read_toml
-from swashlab.design.study.validation import dotted, short
+from swashlab.design.study.validation import validate_file
+from swashlab.models.errors import BadInput
 
 __all__ = ["Sweep", "load_sweep"]
 
@@ -60,13 +60,7 @@ class Sweep:
         ``overrides`` (parameter name -> value, e.g. from ``swashlab sweep --set``) change the
         resolved design, whatever its source; errors name them as ``--set NAME``.
         """
-        if not isinstance(data, Mapping):
-            raise StudyError(source, "", f"a sweep must be a table, got {short(data)}")
-        try:
-            plan = SweepFile.model_validate(dict(data))
-        except ValidationError as exc:
-            loc, message = issue_message(exc.errors()[0])
-            raise StudyError(source, dotted(loc), message) from None
+        plan = validate_file(SweepFile, data, source, "sweep", issue_message)
         base = base_dir if base_dir is not None else Path.cwd()
         design, origin, study_constraints = resolve_design(plan.design, source, base)
         if overrides:
@@ -107,11 +101,11 @@ class Sweep:
     def with_samples(self, samples: int) -> Sweep:
         """The same sweep with another sample budget (sobol, lhs, montecarlo only)."""
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-            raise ValueError(f"--samples: must be a positive integer, got {samples!r}")
+            raise BadInput(f"--samples: must be a positive integer, got {samples!r}")
         if samples > MAX_ROWS:
-            raise ValueError(f"--samples: at most {MAX_ROWS}, got {samples}")
+            raise BadInput(f"--samples: at most {MAX_ROWS}, got {samples}")
         if self.plan.sweep.sampler in ("grid", "vertices"):
-            raise ValueError(
+            raise BadInput(
                 f"--samples: the {self.plan.sweep.sampler} sampler's count is fixed by the "
                 "ranges (grid_points^d or 2^d)"
             )
@@ -120,18 +114,22 @@ class Sweep:
     # --- places and sizes -------------------------------------------------------------------
     @property
     def name(self) -> str:
+        """The sweep's name (``[sweep] name``)."""
         return self.plan.sweep.name
 
     @property
     def variables(self) -> tuple[str, ...]:
+        """The swept parameters, in the file's order."""
         return tuple(self.ranges)
 
     @property
     def low(self) -> np.ndarray:
+        """Lower ends of the ranges, in :attr:`variables` order."""
         return np.array([lo for lo, _ in self.ranges.values()])
 
     @property
     def high(self) -> np.ndarray:
+        """Upper ends of the ranges, in :attr:`variables` order."""
         return np.array([hi for _, hi in self.ranges.values()])
 
     @property

@@ -8,6 +8,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from swashlab.design.analysis.registry import REGISTRY
 from swashlab.design.records import write_json_atomic, write_text_atomic
 
 if TYPE_CHECKING:
@@ -22,6 +23,7 @@ __all__ = [
     "json_number",
     "load_summary",
     "matches",
+    "plot_files",
     "summary_markdown",
     "summary_rows",
     "write_summary",
@@ -65,12 +67,7 @@ def format_value(value: Any, digits: int = 4) -> str:
     return f"{value:.{digits}g}" if isinstance(value, float) else str(value)
 
 
-SUMMARY_LABELS = {
-    "x_R.bandwidth_hz": "x_R bandwidth [Hz]",
-    "x_R.peak_db": "x_R peak [dB]",
-    "x_R.peak_hz": "x_R peak frequency [Hz]",
-    "phase_margin_deg": "phase margin [deg]",
-}
+SUMMARY_LABELS = {key: REGISTRY.label(key) for key in SUMMARY_METRICS}
 _WORST_OF = {
     "x_R.bandwidth_hz": "min_bandwidth_hz",
     "x_R.peak_db": "max_peak_db",
@@ -162,9 +159,14 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
         ),
         "",
     ]
-    for name in summary["files"].get("plots", {}).values():
+    for name in plot_files(summary):
         lines.append(f"![{name}]({name})")
     return "\n".join(lines).rstrip() + "\n"
+
+
+def plot_files(summary: Mapping[str, Any]) -> list[str]:
+    """The sweep's plot files, each once (a redrawn default heatmap has two keys, one file)."""
+    return list(dict.fromkeys(summary["files"].get("plots", {}).values()))
 
 
 def matches(sweep: Sweep, summary: Mapping[str, Any] | None, engine: str) -> bool:

@@ -1,0 +1,132 @@
+"""Nonlinear verification speed: one 30 s bench run three ways, the eleven bench tests, a design.
+
+One 30 s single-FCA bench run (the nonlinear 3-mass FCA, LOW_F: ±1 cm at 0.217 Hz against
+5 kN ± 1 kN, 3001 samples) by
+
+- today's ``models.simulation.simulate`` (CasADi cvodes, BDF order ≤ 2, abstol 1e-8);
+- ``models.runs.run``, the path the rig uses (cvodes, BDF order ≤ 2, abstol 1e-6 and reltol
+  1e-4 on the scaled states, the duration a parameter of one compiled integrator);
+- scipy ``solve_ivp(method="LSODA")`` on the same right-hand side from the same initial state,
+  at the tolerances of ``models.runs``;
+
+then all eleven bench tests on the three-FCA rig and the full verification of the main study's
+best design (``tests/verify/best_design.json``), each as a multiple of one ``models.runs`` run.
+Ratios are what to compare across machines (absolute speeds differ ~3×).
+
+    python benchmarks/bench_verify.py [--repeat 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from swashlab.design.study.run import design_from_dict
+from swashlab.design.verify import verify_design
+from swashlab.design.verify.bench import replay
+from swashlab.models import nonlinear_model, simulate, thesis
+from swashlab.models.bench import BENCH_SINE_TESTS
+from swashlab.models.replay import Rig
+from swashlab.models.runs import TOLERANCES, Waveform, run, start_state
+from swashlab.models.simulation import InputSignal
+
+BEST = Path(__file__).resolve().parents[1] / "tests" / "verify" / "best_design.json"
+
+
+def _best(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5)
+    args = parser.parse_args()
+
+    params = thesis()
+    system = nonlinear_model("3mass")
+    test = BENCH_SINE_TESTS["LOW_F"]
+    grid = np.linspace(0.0, 30.0, 3001)
+    signals = {
+        "x_i": InputSignal(0.0, test.pilot_amplitude_m, test.frequency_hz),
+        "F_ext": InputSignal(test.static_load_n, test.dynamic_load_n, test.frequency_hz),
+    }
+    waves = {
+        "x_i": Waveform(0.0, test.pilot_amplitude_m, test.frequency_hz),
+        "F_ext": Waveform(test.static_load_n, test.dynamic_load_n, test.frequency_hz),
+    }
+    p = np.asarray(params.vector())
+    guess = start_state(system, p, params.supply_pressure, params.tank_pressure)
+
+    def today():
+        return simulate(system, params, grid, signals, initial_input={"F_ext": -5e3})
+
+    def new():
+        return run(system, p, 30.0, waves, guess=guess, samples=3000)
+
+    reference, fast = today(), new()  # build and cache both integrators
+    # interleaved, so that a change in the machine's load hits both alike
+    pairs = [(_best(today, 1), _best(new, 1)) for _ in range(args.repeat)]
+    t_today = min(a for a, _ in pairs)
+    t_new = min(b for _, b in pairs)
+    deviation = np.abs(fast["x_p"] - reference["x_p"]).max()
+
+    f, _ = system.functions()
+    x0 = reference.states[:, 0]
+    w = 2 * np.pi * test.frequency_hz
+
+    def rhs(t, x):
+        s = np.sin(w * t)
+        u = [test.pilot_amplitude_m * s, test.static_load_n + test.dynamic_load_n * s, 0.0]
+        return np.array(f(x, u, p)).ravel()
+
+    def lsoda():
+        return solve_ivp(
+            rhs,
+            (0.0, 30.0),
+            x0,
+            method="LSODA",
+            t_eval=grid,
+            rtol=TOLERANCES["reltol"],
+            atol=TOLERANCES["abstol"],
+        )
+
+    sol = lsoda()
+    t_lsoda = _best(lsoda, max(1, args.repeat // 2))
+    lsoda_dev = np.abs(sol.y[0] * 1e-2 - reference["x_p"]).max()
+
+    rig = Rig(params)
+    replay(rig, ["FWD_CYC"])  # build the rig's integrator
+    t_bench = _best(lambda: replay(rig, []), 1)
+    design = design_from_dict(json.loads(BEST.read_text())["design"])
+    verify_design(design, quick=True)  # build the design's rigs
+    t_verify = _best(lambda: verify_design(design), 1)
+
+    print("One 30 s single-FCA bench run (nonlinear 3-mass, LOW_F; best of runs, built)")
+    print(f"  models.simulation.simulate (today)  {t_today * 1e3:8.1f} ms")
+    print(
+        f"  models.runs.run                      {t_new * 1e3:8.1f} ms   "
+        f"{t_today / t_new:5.2f}x faster than today   (max |x_p| difference {deviation:.1e} m)"
+    )
+    print(
+        f"  scipy solve_ivp LSODA                {t_lsoda * 1e3:8.1f} ms   "
+        f"{t_lsoda / t_new:5.1f}x slower than models.runs (max |x_p| difference {lsoda_dev:.1e} m)"
+    )
+    for label, seconds in (
+        ("All eleven bench tests on the rig", t_bench),
+        ("Full verification of the best design", t_verify),
+    ):
+        print(f"  {label:37s} {seconds:7.2f} s    {seconds / t_new:5.0f}x one models.runs run")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,124 @@
+"""``swashlab identify FILE``: fit plant parameters (and the missing lag) to bench data."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from swashlab.design.cli.output import print_json, table
+from swashlab.models.errors import BadInput
+
+__all__ = ["register"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``swashlab identify`` to the command parsers ``sub``."""
+    parser = sub.add_parser(
+        "identify", help="identify plant parameters from bench Bode points or time logs"
+    )
+    parser.add_argument("file", help="identification file (TOML, see docs/identify-format.md)")
+    parser.add_argument(
+        "--next-tests",
+        type=int,
+        default=0,
+        metavar="K",
+        help="propose the K bench tests that most shrink the intervals (D-optimal)",
+    )
+    parser.add_argument("--out", default=None, help="output folder (default: the file's results)")
+    parser.add_argument("--json", action="store_true", help="print the record as JSON")
+    parser.set_defaults(run=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from swashlab.design.identify.record import record_data, write_log_outputs, write_outputs
+    from swashlab.design.identify.run import LogIdentification, identify
+
+    if args.next_tests < 0:
+        raise BadInput(f"--next-tests: must be >= 0, got {args.next_tests}")
+    outcome = identify(args.file, next_count=args.next_tests)
+    folder = Path(args.out).resolve() if args.out else outcome.results_dir
+    if isinstance(outcome, LogIdentification):
+        return _log_result(outcome, write_log_outputs(outcome, folder), args.json)
+    paths = write_outputs(outcome, folder)
+    if args.json:
+        print_json({**record_data(outcome), "outputs": {k: str(v) for k, v in paths.items()}})
+        return 0
+    rows = []
+    for i, c in enumerate(outcome.candidates):
+        f = c.fit
+        val = (
+            "-"
+            if c.validation_error is None
+            else (
+                f"{np.abs(c.validation_error[0]).max():.3f} dB / "
+                f"{np.abs(c.validation_error[1]).max():.2f} deg"
+            )
+        )
+        rows.append(
+            [
+                ("* " if i == outcome.selected else "  ") + f.structure.label,
+                f.k,
+                f"{f.aic:.2f}",
+                f"{f.bic:.2f}",
+                f"{np.abs(c.fit_error[0]).max():.3f} dB / {np.abs(c.fit_error[1]).max():.2f} deg",
+                val,
+                f.status,
+            ]
+        )
+    print(
+        table(
+            ["additions", "k", "AIC", "BIC", "max fit error", "max validation error", "IPOPT"], rows
+        )
+    )
+    best = outcome.best.fit
+    print(f"\nselected ({outcome.spec.identify.selection}): {best.structure.label}")
+    print(
+        table(
+            ["parameter", "value", "unit", "95% interval"],
+            [
+                [
+                    p.name,
+                    best.values[p.name],
+                    p.unit,
+                    f"[{best.intervals[p.name][0]:.6g}, {best.intervals[p.name][1]:.6g}]",
+                ]
+                for p in best.structure.free
+            ],
+        )
+    )
+    for t in outcome.proposals:
+        print(f"next test: sine {t.frequency_hz:.3f} Hz, ±{100 * t.amplitude_m:.1f} cm")
+    print(f"\nwrote {paths['parameters']}, {paths['record'].name}, {paths['report'].name}")
+    return 0
+
+
+def _log_result(outcome, paths: dict[str, Path], as_json: bool) -> int:
+    fit = outcome.fit
+    if as_json:
+        print_json(
+            {
+                "values": fit.values,
+                "intervals_95": fit.intervals,
+                "status": fit.status,
+                "outputs": {k: str(v) for k, v in paths.items()},
+            }
+        )
+        return 0
+    units = {f.name: f.unit for f in outcome.problem.free}
+    print(
+        f"time-domain fit ({outcome.samples_used} samples): {fit.status}, "
+        f"{fit.iterations} iterations"
+    )
+    print(
+        table(
+            ["parameter", "value", "unit", "95% interval"],
+            [
+                [n, v, units[n], f"[{fit.intervals[n][0]:.6g}, {fit.intervals[n][1]:.6g}]"]
+                for n, v in fit.values.items()
+            ],
+        )
+    )
+    print(f"\nwrote {paths['parameters']}, {paths['record'].name}, {paths['report'].name}")
+    return 0

@@ -1,0 +1,125 @@
+"""Model additions the physical model lacks, each physically placed and named.
+
+Outside the FCA loop (they change no closed-loop stability, only what the bench sees):
+
+- ``delay``: a pure delay τ of the pilot path or the logging, exp(−jωτ) — exact in the
+  frequency domain;
+- ``pilot_lag``: a first-order lag 1/(1 + jωT) of the pilot-input actuator (PIA, thesis
+  3.1.2.3: "command of PIA is processed with [its] transfer function");
+- ``pilot_lag2``: a second-order PIA lag ω_n²/(ω_n² − ω² + 2jζω_nω);
+- ``measurement_lag``: a first-order lag of the position measurement (indistinguishable from
+  ``pilot_lag`` on output/input Bode points: same transfer function, other place);
+- ``measurement_gain``: a calibration gain g of the displacement measurement.
+
+Inside the loop (it does change stability):
+
+- ``valve_lag``: a first-order lag of the spool, x_v = x_v,cmd/(1 + jωT_v).
+
+Every addition has its parameters with unit, default bounds and start value. The frequency
+responses are written with real arithmetic (CasADi has no complex numbers) so that IPOPT gets
+exact derivatives. They have no time-domain form yet (no Padé delay): the time-domain fit
+(:mod:`.time_domain`) takes plant parameters only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from swashlab.models.errors import BadInput
+
+__all__ = ["ADDITIONS", "Addition", "AdditionParameter", "out_of_loop_response"]
+
+
+@dataclass(frozen=True)
+class AdditionParameter:
+    """One parameter of an addition (SI unit), its default bounds and start value."""
+
+    name: str
+    unit: str
+    meaning: str
+    low: float
+    high: float
+    initial: float
+    log: bool = False
+
+
+@dataclass(frozen=True)
+class Addition:
+    """A named addition: where it sits, whether it is inside the FCA loop, its parameters."""
+
+    name: str
+    placement: str
+    in_loop: bool
+    parameters: tuple[AdditionParameter, ...]
+
+
+ADDITIONS: dict[str, Addition] = {
+    a.name: a
+    for a in (
+        Addition(
+            "delay",
+            "pilot path or logging (outside the loop)",
+            False,
+            (AdditionParameter("delay_s", "s", "pure delay τ", 0.0, 0.05, 0.005),),
+        ),
+        Addition(
+            "pilot_lag",
+            "pilot-input actuator, first order (outside the loop)",
+            False,
+            (AdditionParameter("pilot_lag_s", "s", "PIA time constant", 0.0, 0.05, 0.005),),
+        ),
+        Addition(
+            "pilot_lag2",
+            "pilot-input actuator, second order (outside the loop)",
+            False,
+            (
+                AdditionParameter(
+                    "pilot_frequency_hz", "Hz", "PIA natural frequency", 2.0, 200.0, 20.0, True
+                ),
+                AdditionParameter("pilot_damping", "-", "PIA damping ratio", 0.1, 3.0, 0.7, True),
+            ),
+        ),
+        Addition(
+            "measurement_lag",
+            "position measurement, first order (outside the loop)",
+            False,
+            (
+                AdditionParameter(
+                    "measurement_lag_s", "s", "sensor time constant", 0.0, 0.05, 0.005
+                ),
+            ),
+        ),
+        Addition(
+            "measurement_gain",
+            "position measurement calibration (outside the loop)",
+            False,
+            (AdditionParameter("measurement_gain", "-", "sensor gain error", 0.8, 1.2, 1.0),),
+        ),
+        Addition(
+            "valve_lag",
+            "main control valve spool, first order (inside the loop)",
+            True,
+            (AdditionParameter("valve_lag_s", "s", "spool time constant", 0.0, 0.05, 0.005),),
+        ),
+    )
+}
+
+
+def out_of_loop_response(name: str, omega: ca.SX, values: dict[str, ca.SX]) -> tuple[ca.SX, ca.SX]:
+    """(amplitude [dB], phase lag [deg]) an outside-the-loop addition adds at ω [rad/s]."""
+    deg = 180.0 / ca.pi
+    if name == "delay":
+        return ca.SX(0.0), omega * values["delay_s"] * deg
+    if name in ("pilot_lag", "measurement_lag"):
+        wt = omega * values[f"{name}_s"]
+        return -10.0 * ca.log10(1.0 + wt**2), ca.atan(wt) * deg
+    if name == "pilot_lag2":
+        r = omega / (2.0 * ca.pi * values["pilot_frequency_hz"])
+        zeta = values["pilot_damping"]
+        re, im = 1.0 - r**2, 2.0 * zeta * r
+        return -10.0 * ca.log10(re**2 + im**2), ca.atan2(im, re) * deg
+    if name == "measurement_gain":
+        return 20.0 * ca.log10(values["measurement_gain"]), ca.SX(0.0)
+    raise BadInput(f"addition {name!r}: not an outside-the-loop addition")

@@ -1,0 +1,265 @@
+"""Run an identification file: read and check everything, fit every candidate, select, propose.
+
+Everything that can be wrong with the user's input (file, data, an unidentifiable request) is
+found before anything is written. The structure is selected by the file's rule: ``validation``
+(the smallest weighted error on the named validation points; AIC without them), ``aic`` or
+``bic``; every candidate's AIC, BIC and validation error are reported either way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from swashlab.design.identify.additions import ADDITIONS
+from swashlab.design.identify.data import BodeData, TimeLog, read_bode, read_time_log
+from swashlab.design.identify.design_of_experiments import ProposedTest, next_tests
+from swashlab.design.identify.fit import BodeProblem, FitResult, pack
+from swashlab.design.identify.response import FreeParameter, Structure, addition_free, plant_free
+from swashlab.design.identify.spec import IdentifySpec, load_identify
+from swashlab.design.identify.time_domain import TimeFit, TimeProblem
+from swashlab.models.errors import BadInput, FileError
+from swashlab.models.parameter_files import read_parameter_file
+from swashlab.models.parameters import PlantParameters, thesis
+
+__all__ = ["Candidate", "Identification", "LogIdentification", "identify", "prepare"]
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One fitted structure with its prediction errors on the fit and validation points."""
+
+    fit: FitResult
+    fit_error: np.ndarray  # (2, n_fit): model − measured, dB and deg
+    validation_error: np.ndarray | None  # (2, n_val)
+    validation_rss: float | None  # weighted
+
+
+@dataclass
+class Identification:
+    """What ``swashlab identify`` computed; :mod:`.record` and :mod:`.report` write it."""
+
+    spec: IdentifySpec
+    spec_path: Path
+    spec_sha256: str
+    base: PlantParameters
+    fit_data: BodeData
+    validation_data: BodeData | None
+    candidates: list[Candidate]
+    selected: int
+    default_error_fit: np.ndarray
+    default_error_validation: np.ndarray | None
+    proposals: list[ProposedTest] = field(default_factory=list)
+
+    @property
+    def best(self) -> Candidate:
+        return self.candidates[self.selected]
+
+    @property
+    def results_dir(self) -> Path:
+        info = self.spec.identify
+        return (self.spec_path.parent / (info.results or f"results/{info.name}")).resolve()
+
+
+def _resolve(folder: Path, name: str) -> Path:
+    path = Path(name)
+    return path if path.is_absolute() else folder / path
+
+
+def _free_parameters(
+    spec: IdentifySpec, additions: tuple[str, ...], base: PlantParameters
+) -> tuple[FreeParameter, ...]:
+    free: list[FreeParameter] = []
+    given = {f.name: f for f in spec.free}
+    for f in spec.free:
+        if f.name in PlantParameters.names():
+            free.append(plant_free(f.name, f.low, f.high, f.initial, f.uses_log, base))
+    for addition in additions:
+        for parameter in ADDITIONS[addition].parameters:
+            entry = addition_free(parameter)
+            f = given.get(parameter.name)
+            if f is not None:
+                start = parameter.initial if f.initial is None else f.initial
+                entry = FreeParameter(
+                    parameter.name,
+                    parameter.unit,
+                    f.low,
+                    f.high,
+                    min(max(start, f.low), f.high),
+                    f.uses_log if f.log is not None else parameter.log,
+                )
+            free.append(entry)
+    return tuple(free)
+
+
+def _data_vector(spec: IdentifySpec, data: BodeData) -> np.ndarray:
+    sa = (
+        data.amplitude_std_db if data.amplitude_std_db is not None else spec.data.sigma_amplitude_db
+    )
+    sp = data.phase_std_deg if data.phase_std_deg is not None else spec.data.sigma_phase_deg
+    return pack(data.amplitude_db, data.phase_lag_deg, sa, sp)
+
+
+def prepare(
+    path: str | Path,
+) -> tuple[IdentifySpec, Path, str, PlantParameters, BodeData | None, BodeData | None]:
+    """Read and check the file and its data (no fitting, nothing written)."""
+    spec, folder, sha = load_identify(path)
+    label = str(path)
+    base = thesis()
+    if spec.model.parameters is not None:
+        base = read_parameter_file(_resolve(folder, spec.model.parameters)).parameters
+    if spec.data.log is not None:
+        read_time_log(_resolve(folder, spec.data.log))
+        return spec, Path(path).resolve(), sha, base, None, None
+    if spec.model.hydraulics != "linear":
+        raise FileError(
+            label,
+            "model.hydraulics",
+            "Bode points are fitted on the linear model; the nonlinear one needs a time log",
+        )
+    fit_data = read_bode(_resolve(folder, spec.data.fit))
+    validation = None
+    if spec.data.validation is not None:
+        validation = read_bode(_resolve(folder, spec.data.validation))
+        shared = sorted(set(validation.names) & set(fit_data.names))
+        if shared:
+            raise FileError(label, "data.validation", f"test {shared[0]} is in the fitted data too")
+    return spec, Path(path).resolve(), sha, base, fit_data, validation
+
+
+def identify(path: str | Path, *, next_count: int = 0) -> Identification | LogIdentification:
+    """Fit every candidate of the file, select one, propose ``next_count`` tests; a file
+    with a time log instead fits it in the time domain (:func:`identify_log`)."""
+    spec, spec_path, sha, base, fit_data, validation = prepare(path)
+    if fit_data is None:
+        if next_count:
+            raise BadInput("--next-tests: proposes sine tests from Bode fits, not from a time log")
+        return identify_log(spec, spec_path, sha, base)
+    candidates: list[Candidate] = []
+    data = _data_vector(spec, fit_data)
+    problems = []
+    for additions in spec.candidate_additions():
+        structure = Structure(
+            spec.model.kind, base, _free_parameters(spec, additions, base), additions
+        )
+        problems.append(BodeProblem(structure, fit_data.frequency_hz))
+    for problem in problems:  # refuse an unidentifiable request before any fit
+        structure = problem.structure
+        lo, hi = structure.theta_bounds()
+        problem.check_identifiable(np.clip(structure.theta0(), lo, hi), data)
+    for problem in problems:
+        result = problem.fit(data, starts=spec.identify.starts, seed=spec.identify.seed)
+        candidates.append(_candidate(spec, result, fit_data, validation))
+    selected = _select(spec.identify.selection, candidates)
+    default = Structure(spec.model.kind, base, (), ())
+    default_fit = _error(default, np.zeros(0), fit_data)
+    default_val = _error(default, np.zeros(0), validation) if validation else None
+    outcome = Identification(
+        spec,
+        spec_path,
+        sha,
+        base,
+        fit_data,
+        validation,
+        candidates,
+        selected,
+        default_fit,
+        default_val,
+    )
+    if next_count > 0:
+        nt = spec.next_tests
+        outcome.proposals = next_tests(
+            outcome.best.fit,
+            next_count,
+            nt.frequency_range_hz,
+            nt.amplitude_m,
+            spec.data.sigma_amplitude_db,
+            spec.data.sigma_phase_deg,
+            nt.grid,
+        )
+    return outcome
+
+
+def _error(structure: Structure, theta: np.ndarray, data: BodeData) -> np.ndarray:
+    bode = structure.bode(theta, data.frequency_hz)
+    return np.vstack([bode[0] - data.amplitude_db, bode[1] - data.phase_lag_deg])
+
+
+def _candidate(
+    spec: IdentifySpec, result: FitResult, fit_data: BodeData, validation: BodeData | None
+) -> Candidate:
+    fit_error = _error(result.structure, result.theta, fit_data)
+    if validation is None:
+        return Candidate(result, fit_error, None, None)
+    error = _error(result.structure, result.theta, validation)
+    sigma = _data_vector(spec, validation)[2 * len(validation.names) :]
+    weighted = np.concatenate([error[0], error[1]]) / sigma
+    return Candidate(result, fit_error, error, float(weighted @ weighted))
+
+
+def _select(rule: str, candidates: list[Candidate]) -> int:
+    if rule == "validation" and candidates[0].validation_rss is not None:
+        return int(np.argmin([c.validation_rss for c in candidates]))
+    if rule == "bic":
+        return int(np.argmin([c.fit.bic for c in candidates]))
+    return int(np.argmin([c.fit.aic for c in candidates]))
+
+
+@dataclass
+class LogIdentification:
+    """A time-domain fit of one log (multiple shooting on the file's model)."""
+
+    spec: IdentifySpec
+    spec_path: Path
+    spec_sha256: str
+    base: PlantParameters
+    log: TimeLog
+    problem: TimeProblem
+    fit: TimeFit
+    samples_used: int
+    default_rms_m: float
+    identified_rms_m: float
+
+    @property
+    def results_dir(self) -> Path:
+        info = self.spec.identify
+        return (self.spec_path.parent / (info.results or f"results/{info.name}")).resolve()
+
+
+def identify_log(
+    spec: IdentifySpec, spec_path: Path, sha: str, base: PlantParameters
+) -> LogIdentification:
+    """Fit the file's free plant parameters to its time log (uniform sampling, from rest)."""
+    log = read_time_log(_resolve(spec_path.parent, spec.data.log))
+    step = np.diff(log.t_s)
+    dt = float(np.median(step))
+    if np.abs(step - dt).max() > 1e-6 * dt:
+        k = int(np.argmax(np.abs(step - dt))) + 2
+        raise FileError(log.path, f"t (row {k})", f"sampling must be uniform (step {dt:g} s)")
+    m = min(spec.data.interval, log.t_s.size - 1)
+    used = 1 + m * ((log.t_s.size - 1) // m)
+    free = tuple(plant_free(f.name, f.low, f.high, f.initial, f.uses_log, base) for f in spec.free)
+    problem = TimeProblem(spec.model.kind, spec.model.hydraulics, base, free, dt, used, m)
+    x_i, x_p = log.x_i_m[:used], log.x_p_m[:used]
+    f_ext = log.extra.get("F_ext", np.full(log.t_s.size, spec.data.static_load_n))[:used]
+    fit = problem.fit(x_i, f_ext, x_p, spec.data.sigma_position_m)
+    if fit.status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+        raise FileError(str(spec_path), "data.log", f"the fit did not converge ({fit.status})")
+    theta0 = np.array([f.to_theta(getattr(base, f.name)) for f in free])
+    default = problem.simulate(theta0, x_i, f_ext) - x_p
+    ident = problem.simulate(fit.theta, x_i, f_ext) - x_p
+    return LogIdentification(
+        spec,
+        spec_path,
+        sha,
+        base,
+        log,
+        problem,
+        fit,
+        used,
+        float(np.sqrt(np.mean(default**2))),
+        float(np.sqrt(np.mean(ident**2))),
+    )

@@ -1,0 +1,94 @@
+"""The report's verification section: the subject's best design on the nonlinear rig.
+
+The optimisers guard the hardware with a linear proxy; this section replays the best design on
+the rig of three FCAs sharing one pump (:mod:`swashlab.design.verify.nonlinear`, its quick
+mode: the large-signal response at the study's pilot amplitude near the bandwidth, the
+collective and cyclic sine at the bandwidth, the step and the load test) and prints one
+verdict per check with the linear model's figure beside the nonlinear one. ``swashlab verify``
+gives the full set (three amplitudes, the wider sweep).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+
+from swashlab.design.report.document import Doc
+from swashlab.design.report.reading import fmt, record_name
+from swashlab.design.study.run import design_from_dict
+from swashlab.design.verify import Verification, verify_design
+from swashlab.models.errors import SwashlabError
+
+__all__ = ["verification_section"]
+
+_CACHE: dict[str, Verification] = {}
+"""Verifications of this process by design (a report written twice verifies once)."""
+
+
+def _verified(design_data: dict, amplitude_m: float) -> Verification:
+    key = json.dumps([design_data, amplitude_m], sort_keys=True)
+    if key not in _CACHE:
+        _CACHE[key] = verify_design(
+            design_from_dict(design_data), amplitude_m=amplitude_m, quick=True
+        )
+    return _CACHE[key]
+
+
+def _difference(name: str, nonlinear: float | None, linear: float | None) -> str:
+    if nonlinear is None or linear is None or not all(map(math.isfinite, (nonlinear, linear))):
+        return "–"
+    if name.endswith("_db"):
+        return f"{nonlinear - linear:+.2f} dB"
+    if linear == 0:
+        return "–"
+    return f"{nonlinear / linear - 1:+.1%}"
+
+
+def verification_section(doc: Doc, records: Sequence[dict]) -> dict | None:
+    """Write the section for the first record's best design; its summary (None: no design)."""
+    record = records[0]
+    doc.h(2, "Nonlinear verification")
+    best = record.get("best") or {}
+    design_data = best.get("design")
+    if not design_data:
+        doc.p("No best design to verify.")
+        return None
+    usage = (best.get("evaluation") or {}).get("sine_usage") or {}
+    amplitude = float(usage.get("amplitude_m") or 0.01)
+    try:
+        v = _verified(design_data, amplitude)
+    except (SwashlabError, ValueError, RuntimeError) as exc:
+        doc.p(f"The verification could not run: {exc}")
+        return {"design": record_name(record), "error": str(exc)}
+    doc.p(
+        f"The best design of {record_name(record)} on the nonlinear rig: three FCAs at 120° "
+        "(table 1.3) with the nonlinear hydraulics (orifice flows, 1 mm spool limit, end stops, "
+        "chamber pressures floored at cavitation) sharing one pump (table 3.5: 59.2 L/min, "
+        "21.2 → 20.1 MPa regulation line) through a 0.5 L supply line. Each number is the "
+        "fundamental over whole cycles after the transient; `swashlab verify` gives the full "
+        "set (three pilot amplitudes, a wider sweep)."
+    )
+    rows = []
+    for check in v.checks:
+        mark = "pass" if check.passed else ("**FAIL**" if check.ok else "**run failed**")
+        rows.append([check.name, mark, check.verdict])
+    doc.table(["check", "verdict", "numbers"], rows)
+    diffs = []
+    for check in v.checks:
+        for name, linear in check.linear.items():
+            nonlinear = check.numbers.get(name)
+            diffs.append(
+                [
+                    check.name,
+                    name,
+                    fmt(linear, ".4g"),
+                    fmt(nonlinear, ".4g"),
+                    _difference(name, nonlinear, linear),
+                ]
+            )
+    if diffs:
+        doc.table(["check", "metric", "linear", "nonlinear", "difference"], diffs)
+    summary = {"design": record_name(record), **v.to_dict()}
+    summary.pop("seconds")  # a report's summary holds numbers that repeat, not timings
+    return summary

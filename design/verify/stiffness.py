@@ -1,0 +1,79 @@
+"""Load metrics of the linear loop: the FCA's dynamic stiffness |F_ext/x_p|(jω).
+
+Stiffness against the load is part of every flight-control actuator's specification: the force
+amplitude that moves the cylinder by a unit amplitude at a frequency, pilot at rest. Computed
+from the design's closed-loop linear model (``F_ext`` acts on the outermost mass, as in the
+plant), its minimum over a band (a log grid, then Brent's method in log f), and the rotor
+output's response |x_R/F_ext| to the same load. Not yet a study metric (the metric registry is
+being built); ``swashlab verify`` and the report print it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from swashlab.design.analysis.evaluation import Design
+from swashlab.design.analysis.metrics import frequency_response
+from swashlab.models.errors import BadInput
+
+__all__ = ["DEFAULT_BAND_HZ", "Stiffness", "dynamic_stiffness", "load_metrics"]
+
+DEFAULT_BAND_HZ = (0.1, 20.0)
+"""The band of the minimum: the pilot's and the rotor's frequencies (thesis 3.1.4.2, 4.4)."""
+
+
+def dynamic_stiffness(design: Design, frequency_hz, output: str = "x_p") -> np.ndarray:
+    """|F_ext / output|(j2πf) [N/m] of the closed loop, pilot at rest."""
+    a, b, c, d = design.state_space().channel(output, "F_ext")
+    g = frequency_response(a, b, c, d, np.asarray(frequency_hz, float))
+    with np.errstate(divide="ignore"):
+        return 1.0 / np.abs(g)
+
+
+@dataclass(frozen=True)
+class Stiffness:
+    """Minimum dynamic stiffness over a band and its frequency; stiffness at named frequencies."""
+
+    min_n_per_m: float
+    min_frequency_hz: float
+    at_hz: dict[float, float]
+    rotor_compliance_m_per_n: dict[float, float]
+
+
+def load_metrics(
+    design: Design,
+    *,
+    band_hz: tuple[float, float] = DEFAULT_BAND_HZ,
+    frequencies_hz: tuple[float, ...] = (),
+    points: int = 400,
+) -> Stiffness:
+    """The design's load metrics (see the module docstring)."""
+    low, high = band_hz
+    if not (0 < low < high and math.isfinite(high)):
+        raise BadInput(f"band: expected 0 < low < high, got {band_hz}")
+    f = np.geomspace(low, high, points)
+    k = dynamic_stiffness(design, f)
+    i = int(np.argmin(k))
+    f_min, k_min = float(f[i]), float(k[i])
+    if 0 < i < points - 1:  # Brent on log f between the grid neighbours of the minimum
+        result = minimize_scalar(
+            lambda x: float(dynamic_stiffness(design, [math.exp(x)])[0]),
+            bounds=(math.log(f[i - 1]), math.log(f[i + 1])),
+            method="bounded",
+            options={"xatol": 1e-10},
+        )
+        if result.fun < k_min:
+            f_min, k_min = math.exp(float(result.x)), float(result.fun)
+    at = {
+        float(fr): float(v)
+        for fr, v in zip(frequencies_hz, dynamic_stiffness(design, frequencies_hz), strict=True)
+    }
+    rotor = {}
+    if design.rotor_output != "x_p" and frequencies_hz:
+        values = 1.0 / dynamic_stiffness(design, frequencies_hz, design.rotor_output)
+        rotor = {float(fr): float(v) for fr, v in zip(frequencies_hz, values, strict=True)}
+    return Stiffness(k_min, f_min, at, rotor)
