@@ -20,7 +20,7 @@ from swashlab.models.bench import BENCH_SINE_TESTS
 from swashlab.models.simulation import InputSignal, equilibrium
 
 
-def _best(fn, repeat: int) -> float:
+def best_of(fn, repeat: int) -> float:
     times = []
     for _ in range(repeat):
         start = time.perf_counter()
@@ -29,26 +29,29 @@ def _best(fn, repeat: int) -> float:
     return min(times)
 
 
+def low_f_case():
+    """The LOW_F bench sine test on the 3-mass nonlinear model: parameters, model, grid, inputs."""
+    test = BENCH_SINE_TESTS["LOW_F"]
+    signals = {
+        "x_i": InputSignal(0.0, test.pilot_amplitude_m, test.frequency_hz),
+        "F_ext": InputSignal(test.static_load_n, test.dynamic_load_n, test.frequency_hz),
+    }
+    return thesis(), nonlinear_model("3mass"), test, np.linspace(0.0, 30.0, 3001), signals
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
 
-    params = thesis()
-    system = nonlinear_model("3mass")
-    test = BENCH_SINE_TESTS["LOW_F"]
-    grid = np.linspace(0.0, 30.0, 3001)
-    signals = {
-        "x_i": InputSignal(0.0, test.pilot_amplitude_m, test.frequency_hz),
-        "F_ext": InputSignal(test.static_load_n, test.dynamic_load_n, test.frequency_hz),
-    }
+    params, system, test, grid, signals = low_f_case()
 
     def casadi_run(method: str):
         return simulate(system, params, grid, signals, initial_input={"F_ext": -5e3}, method=method)
 
     reference = casadi_run("cvodes")  # also builds and caches the integrator
     casadi_run("idas")
-    results = {m: _best(lambda m=m: casadi_run(m), args.repeat) for m in ("cvodes", "idas")}
+    results = {m: best_of(lambda m=m: casadi_run(m), args.repeat) for m in ("cvodes", "idas")}
 
     f, _ = system.functions()
     jac = f.factory("rhs_jacobian", ["x", "u", "p"], ["jac:xdot:x"])
@@ -77,7 +80,7 @@ def main() -> None:
             )
 
         sol = run()
-        baseline[method] = _best(run, max(1, args.repeat // 2))
+        baseline[method] = best_of(run, max(1, args.repeat // 2))
         deviation[method] = np.abs(sol.y[0] - reference.states[0]).max() * 1e-2
 
     print("Nonlinear 3-mass, LOW_F 30 s (best of runs, integrator already built)")

@@ -20,31 +20,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import numpy as np
+from bench_simulation import best_of, low_f_case
 from scipy.integrate import solve_ivp
 
 from swashlab.design.study.run import design_from_dict
 from swashlab.design.verify import verify_design
 from swashlab.design.verify.bench import replay
-from swashlab.models import nonlinear_model, simulate, thesis
-from swashlab.models.bench import BENCH_SINE_TESTS
+from swashlab.models import simulate
 from swashlab.models.replay import Rig
 from swashlab.models.runs import TOLERANCES, Waveform, run, start_state
-from swashlab.models.simulation import InputSignal
 
 BEST = Path(__file__).resolve().parents[1] / "tests" / "verify" / "best_design.json"
-
-
-def _best(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def main() -> None:
@@ -52,14 +41,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
 
-    params = thesis()
-    system = nonlinear_model("3mass")
-    test = BENCH_SINE_TESTS["LOW_F"]
-    grid = np.linspace(0.0, 30.0, 3001)
-    signals = {
-        "x_i": InputSignal(0.0, test.pilot_amplitude_m, test.frequency_hz),
-        "F_ext": InputSignal(test.static_load_n, test.dynamic_load_n, test.frequency_hz),
-    }
+    params, system, test, grid, signals = low_f_case()
     waves = {
         "x_i": Waveform(0.0, test.pilot_amplitude_m, test.frequency_hz),
         "F_ext": Waveform(test.static_load_n, test.dynamic_load_n, test.frequency_hz),
@@ -75,7 +57,7 @@ def main() -> None:
 
     reference, fast = today(), new()  # build and cache both integrators
     # interleaved, so that a change in the machine's load hits both alike
-    pairs = [(_best(today, 1), _best(new, 1)) for _ in range(args.repeat)]
+    pairs = [(best_of(today, 1), best_of(new, 1)) for _ in range(args.repeat)]
     t_today = min(a for a, _ in pairs)
     t_new = min(b for _, b in pairs)
     deviation = np.abs(fast["x_p"] - reference["x_p"]).max()
@@ -101,15 +83,15 @@ def main() -> None:
         )
 
     sol = lsoda()
-    t_lsoda = _best(lsoda, max(1, args.repeat // 2))
+    t_lsoda = best_of(lsoda, max(1, args.repeat // 2))
     lsoda_dev = np.abs(sol.y[0] * 1e-2 - reference["x_p"]).max()
 
     rig = Rig(params)
     replay(rig, ["FWD_CYC"])  # build the rig's integrator
-    t_bench = _best(lambda: replay(rig, []), 1)
+    t_bench = best_of(lambda: replay(rig, []), 1)
     design = design_from_dict(json.loads(BEST.read_text())["design"])
     verify_design(design, quick=True)  # build the design's rigs
-    t_verify = _best(lambda: verify_design(design), 1)
+    t_verify = best_of(lambda: verify_design(design), 1)
 
     print("One 30 s single-FCA bench run (nonlinear 3-mass, LOW_F; best of runs, built)")
     print(f"  models.simulation.simulate (today)  {t_today * 1e3:8.1f} ms")

@@ -92,6 +92,9 @@ MASKS: tuple[tuple[re.Pattern[str], str], ...] = (
                 r"pyarrow|matplotlib|pydantic|host|machine|code_sha256|"
                 r"source_sha256)\": \"[^\"]*\""),
      r'"\1": <v>'),
+    (re.compile(r"\"\w*seconds\w*\": [0-9.e+-]+"), '"seconds": <dur>'),
+    (re.compile(r"run time \[s\](</td><td class=\"num\">| \| )[0-9.]+"), r"run time [s]\1<dur>"),
+    (re.compile(r"[0-9.]+ µs/sample"), "<µs>/sample"),
     (re.compile(r"/[\w./-]*golden[\w./-]*"), "<path>"),
 )
 
