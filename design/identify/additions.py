@@ -26,23 +26,45 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
 from swashlab.models.errors import BadInput
 
-__all__ = ["ADDITIONS", "Addition", "AdditionParameter", "out_of_loop_response"]
+__all__ = ["ADDITIONS", "Addition", "FreeParameter", "out_of_loop_response"]
 
 
 @dataclass(frozen=True)
-class AdditionParameter:
-    """One parameter of an addition (SI unit), its default bounds and start value."""
+class FreeParameter:
+    """A fitted parameter: name, unit, bounds (SI), start value, log scaling and its meaning."""
 
     name: str
     unit: str
-    meaning: str
     low: float
     high: float
     initial: float
-    log: bool = False
+    log: bool
+    meaning: str = ""
+
+    @property
+    def scale(self) -> float:
+        """Scale of a linearly fitted parameter (θ = value/scale is of order one)."""
+        return max(abs(self.low), abs(self.high)) or 1.0
+
+    def to_theta(self, value: float) -> float:
+        return float(np.log(value)) if self.log else value / self.scale
+
+    def from_theta(self, theta: float) -> float:
+        return float(np.exp(np.clip(theta, -700.0, 700.0))) if self.log else theta * self.scale
+
+    def theta_bounds(self) -> tuple[float, float]:
+        return self.to_theta(self.low), self.to_theta(self.high)
+
+
+def _parameter(
+    name: str, unit: str, meaning: str, low: float, high: float, initial: float, log: bool = False
+) -> FreeParameter:
+    """An addition's parameter with its default bounds and start value."""
+    return FreeParameter(name, unit, low, high, initial, log, meaning)
 
 
 @dataclass(frozen=True)
@@ -52,7 +74,7 @@ class Addition:
     name: str
     placement: str
     in_loop: bool
-    parameters: tuple[AdditionParameter, ...]
+    parameters: tuple[FreeParameter, ...]
 
 
 ADDITIONS: dict[str, Addition] = {
@@ -62,46 +84,42 @@ ADDITIONS: dict[str, Addition] = {
             "delay",
             "pilot path or logging (outside the loop)",
             False,
-            (AdditionParameter("delay_s", "s", "pure delay τ", 0.0, 0.05, 0.005),),
+            (_parameter("delay_s", "s", "pure delay τ", 0.0, 0.05, 0.005),),
         ),
         Addition(
             "pilot_lag",
             "pilot-input actuator, first order (outside the loop)",
             False,
-            (AdditionParameter("pilot_lag_s", "s", "PIA time constant", 0.0, 0.05, 0.005),),
+            (_parameter("pilot_lag_s", "s", "PIA time constant", 0.0, 0.05, 0.005),),
         ),
         Addition(
             "pilot_lag2",
             "pilot-input actuator, second order (outside the loop)",
             False,
             (
-                AdditionParameter(
+                _parameter(
                     "pilot_frequency_hz", "Hz", "PIA natural frequency", 2.0, 200.0, 20.0, True
                 ),
-                AdditionParameter("pilot_damping", "-", "PIA damping ratio", 0.1, 3.0, 0.7, True),
+                _parameter("pilot_damping", "-", "PIA damping ratio", 0.1, 3.0, 0.7, True),
             ),
         ),
         Addition(
             "measurement_lag",
             "position measurement, first order (outside the loop)",
             False,
-            (
-                AdditionParameter(
-                    "measurement_lag_s", "s", "sensor time constant", 0.0, 0.05, 0.005
-                ),
-            ),
+            (_parameter("measurement_lag_s", "s", "sensor time constant", 0.0, 0.05, 0.005),),
         ),
         Addition(
             "measurement_gain",
             "position measurement calibration (outside the loop)",
             False,
-            (AdditionParameter("measurement_gain", "-", "sensor gain error", 0.8, 1.2, 1.0),),
+            (_parameter("measurement_gain", "-", "sensor gain error", 0.8, 1.2, 1.0),),
         ),
         Addition(
             "valve_lag",
             "main control valve spool, first order (inside the loop)",
             True,
-            (AdditionParameter("valve_lag_s", "s", "spool time constant", 0.0, 0.05, 0.005),),
+            (_parameter("valve_lag_s", "s", "spool time constant", 0.0, 0.05, 0.005),),
         ),
     )
 }

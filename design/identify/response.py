@@ -21,48 +21,11 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from swashlab.design.identify.additions import ADDITIONS, AdditionParameter, out_of_loop_response
+from swashlab.design.identify.additions import ADDITIONS, FreeParameter, out_of_loop_response
 from swashlab.models.parameters import PlantParameters, parameter_info
 from swashlab.models.plants import PlantKind, linear_model
 
-__all__ = ["FreeParameter", "Structure", "addition_free", "plant_free"]
-
-
-@dataclass(frozen=True)
-class FreeParameter:
-    """A fitted parameter: name, unit, bounds (SI), start value and whether it is fitted in log."""
-
-    name: str
-    unit: str
-    low: float
-    high: float
-    initial: float
-    log: bool
-
-    @property
-    def scale(self) -> float:
-        """Scale of a linearly fitted parameter (θ = value/scale is of order one)."""
-        return max(abs(self.low), abs(self.high)) or 1.0
-
-    def to_theta(self, value: float) -> float:
-        return float(np.log(value)) if self.log else value / self.scale
-
-    def from_theta(self, theta: float) -> float:
-        return float(np.exp(np.clip(theta, -700.0, 700.0))) if self.log else theta * self.scale
-
-    def theta_bounds(self) -> tuple[float, float]:
-        return self.to_theta(self.low), self.to_theta(self.high)
-
-
-def addition_free(parameter: AdditionParameter) -> FreeParameter:
-    return FreeParameter(
-        parameter.name,
-        parameter.unit,
-        parameter.low,
-        parameter.high,
-        parameter.initial,
-        parameter.log,
-    )
+__all__ = ["FreeParameter", "Structure", "plant_free"]
 
 
 @dataclass(frozen=True, eq=False)

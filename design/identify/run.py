@@ -17,7 +17,7 @@ from swashlab.design.identify.additions import ADDITIONS
 from swashlab.design.identify.data import BodeData, TimeLog, read_bode, read_time_log
 from swashlab.design.identify.design_of_experiments import ProposedTest, next_tests
 from swashlab.design.identify.fit import BodeProblem, FitResult, pack
-from swashlab.design.identify.response import FreeParameter, Structure, addition_free, plant_free
+from swashlab.design.identify.response import FreeParameter, Structure, plant_free
 from swashlab.design.identify.spec import IdentifySpec, load_identify
 from swashlab.design.identify.time_domain import TimeFit, TimeProblem
 from swashlab.models.errors import BadInput, FileError
@@ -78,7 +78,7 @@ def _free_parameters(
             free.append(plant_free(f.name, f.low, f.high, f.initial, f.uses_log, base))
     for addition in additions:
         for parameter in ADDITIONS[addition].parameters:
-            entry = addition_free(parameter)
+            entry = parameter
             f = given.get(parameter.name)
             if f is not None:
                 start = parameter.initial if f.initial is None else f.initial

@@ -8,7 +8,7 @@ import pytest
 
 from swashlab.design.identify.additions import ADDITIONS
 from swashlab.design.identify.fit import BodeProblem, pack
-from swashlab.design.identify.response import Structure, addition_free, plant_free
+from swashlab.design.identify.response import Structure, plant_free
 from swashlab.models import linear_model, thesis
 
 BASE = thesis()
@@ -21,7 +21,7 @@ def _structure():
     free = (
         plant_free("layshaft_ratio", 0.05, 1.0, None, True, BASE),
         plant_free("lever_b", 1.3, 1.7, None, True, BASE),
-        addition_free(ADDITIONS["delay"].parameters[0]),
+        ADDITIONS["delay"].parameters[0],
     )
     return Structure("1mass", BASE, free, ("delay",))
 

@@ -10,7 +10,7 @@ import pytest
 from swashlab.design.identify.additions import ADDITIONS
 from swashlab.design.identify.design_of_experiments import next_tests
 from swashlab.design.identify.fit import BodeProblem, pack
-from swashlab.design.identify.response import FreeParameter, Structure, addition_free, plant_free
+from swashlab.design.identify.response import FreeParameter, Structure, plant_free
 from swashlab.models import linear_model, thesis
 
 BASE = thesis()
@@ -18,7 +18,7 @@ F_HZ = np.array([0.3, 2.0, 7.0, 25.0])
 
 
 def _additions_structure(names, values):
-    free = tuple(addition_free(p) for n in names for p in ADDITIONS[n].parameters)
+    free = tuple(p for n in names for p in ADDITIONS[n].parameters)
     theta = [p.to_theta(values[p.name]) for p in free]
     return Structure("1mass", BASE, free, tuple(names)), theta
 
@@ -68,7 +68,7 @@ def test_outside_the_loop_additions_multiply_the_response():
 def test_the_first_next_test_is_the_brute_force_d_optimum():
     free = (
         plant_free("layshaft_ratio", 0.05, 1.0, None, True, BASE),
-        addition_free(ADDITIONS["delay"].parameters[0]),
+        ADDITIONS["delay"].parameters[0],
     )
     structure = Structure("1mass", BASE, free, ("delay",))
     f_fit = np.array([0.217, 0.868, 6.944])
