@@ -25,9 +25,9 @@ from swashlab.models import thesis
 PLANTS = {
     "2mass": (
         ControllerStructure(sca="P", rotor_velocity_feedback=True, pressure_feedback=True),
-        ("layshaft_ratio", "sca_kp", "rotor_velocity_gain", "blade_stiffness"),
-        [0.05, 0.0, -0.1, 2e5],
-        [0.4, 3.0, 0.1, 6e5],
+        ("layshaft_ratio", "sca_kp", "rotor_velocity_gain", "rotor_stiffness"),
+        [0.05, 0.0, -0.1, 0.8e4],
+        [0.4, 3.0, 0.1, 2.0e4],
         {},
     ),
     "3mass": (
