@@ -15,15 +15,26 @@ samples: ``Function.map`` of the models' interpreted ``abcd`` (what ``BatchEvalu
 closed and broken loop), the same with ``map(N, "thread", 2)``, and the compiled C function of
 :class:`~swashlab.design.robustness.sweep.SweepEvaluator`; and times ``BatchEvaluator.evaluate`` on
 ``--batch-samples`` samples for reference.
+
+``--ratio-samples`` prints the issue-13 ratios measured in one run, CPU and wall: the engine
+(matrices + every metric) against a bare ``numpy.linalg.eig`` of the same matrices, one thread,
+interleaved and the best of ``--repeat``; the same two with a 2-thread pool over 4096-sample
+chunks on ``--threads-samples`` samples (and half of them, for the per-sample scaling); the
+python-control loop (``bench_batch_metrics.python_control_loop``, bandwidth and peak only) on
+``--control-samples`` of the same systems against the engine. It runs on an older checkout
+too (``PYTHONPATH`` mapping ``swashlab`` to it), which gives the before figures. ``--sweep``
+names another sweep file (e.g. a copy of ``studies/`` whose study has a result).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -92,6 +103,81 @@ def time_batch(sweep, n: int) -> None:
     print(f"BatchEvaluator.evaluate, {n} samples: {seconds / n * 1e6:.1f} µs/sample (reference)")
 
 
+def _clock(fn) -> tuple[float, float]:
+    """(wall, CPU) seconds of ``fn()``."""
+    t, c = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - t, time.process_time() - c
+
+
+def _chunks(values: np.ndarray, chunk: int = 4096) -> list[np.ndarray]:
+    return [values[i : i + chunk] for i in range(0, values.shape[0], chunk)]
+
+
+def ratios(sweep, n: int, n_threads: int, n_control: int, repeat: int) -> None:
+    """Engine / bare eig (1 and 2 threads) and python-control loop / engine, in one run."""
+    from threadpoolctl import threadpool_limits
+
+    from swashlab.design.robustness.sweep.engine import Engine
+
+    try:
+        from swashlab.design.analysis import kernels
+
+        state = "compiled kernels" if kernels.available() else "numpy (" + kernels.reason() + ")"
+    except ImportError:
+        state = "numpy (no kernels module: the code before issue 13)"
+    engine = Engine(sweep, "fast")
+    fast = engine.fast
+    u = next(sample_unit("sobol", len(sweep.variables), n, seed=1, chunk=n))
+    values = scale_unit(u, sweep.low, sweep.high)
+    A = fast.matrices(values)["A"]
+    load = os.getloadavg()[0]
+    print(f"\nratios in one run ({state}; load average {load:.2f} on {os.cpu_count()} CPUs)")
+    with threadpool_limits(1):
+        engine(values[:256])  # warm-up
+        eig, eng = [], []
+        for _ in range(repeat):
+            eig.append(_clock(lambda: np.linalg.eig(A)))
+            eng.append(_clock(lambda: engine(values)))
+        for k, label in ((1, "CPU"), (0, "wall")):
+            e = min(x[k] for x in eig)
+            g = min(x[k] for x in eng)
+            print(
+                f"  1 thread, {n} samples, {label}: bare eig {e / n * 1e6:.1f} µs/sample, "
+                f"engine {g / n * 1e6:.1f} µs/sample: engine/eig {g / e:.2f}"
+            )
+        per_sample = min(x[1] for x in eng) / n  # CPU: robust to the machine's load
+        for m in sorted({max(n_threads // 2, 1), n_threads}):
+            u = next(sample_unit("sobol", len(sweep.variables), m, seed=2, chunk=m))
+            vals = _chunks(scale_unit(u, sweep.low, sweep.high))
+            mats = [fast.matrices(v)["A"] for v in vals]
+            with ThreadPoolExecutor(max_workers=2) as pool:
+                t_eig, _ = _clock(lambda mats=mats: list(pool.map(np.linalg.eig, mats)))
+                t_eng, _ = _clock(lambda vals=vals: list(pool.map(engine, vals)))
+            print(
+                f"  2 threads, {m} samples, wall: bare eig {t_eig:.1f} s "
+                f"({t_eig / m * 1e6:.1f} µs/sample), engine {t_eng:.1f} s "
+                f"({t_eng / m * 1e6:.1f} µs/sample): engine/eig {t_eng / t_eig:.2f}"
+            )
+    if n_control:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import warnings
+
+        from bench_batch_metrics import python_control_loop
+
+        m = fast.matrices(values[:n_control])
+        row = fast.rows["x_R"]
+        b, c, d = m["b"], -m["C"][:, row, :], -m["d"][:, row]  # positive DC gain for control
+        with warnings.catch_warnings(), threadpool_limits(1):
+            warnings.simplefilter("ignore")
+            _, cpu = _clock(lambda: python_control_loop(m["A"], b, c, d, np.logspace(-1, 4, 400)))
+        print(
+            f"  python-control loop, {n_control} of the same systems: "
+            f"{cpu / n_control * 1e6:.0f} µs/sample; loop/engine "
+            f"{cpu / n_control / per_sample:.0f}x (CPU, one BLAS thread, engine as above)"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=1_000_000)
@@ -101,14 +187,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--matrix-samples", type=int, default=16384)
     parser.add_argument("--batch-samples", type=int, default=4096)
     parser.add_argument("--keep", type=Path, default=None, help="results folder to keep")
+    parser.add_argument("--sweep", type=Path, default=SWEEP, help="sweep file")
+    parser.add_argument("--ratio-samples", type=int, default=0, help="engine/eig batch (0: off)")
+    parser.add_argument("--threads-samples", type=int, default=100_000)
+    parser.add_argument("--control-samples", type=int, default=100)
+    parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args(argv)
     try:
-        sweep = load_sweep(SWEEP).with_samples(args.samples)
+        sweep = load_sweep(args.sweep)
+        sweep = sweep.with_samples(args.samples) if args.samples else sweep
     except ValueError as exc:
         print(f"bench_sweep: {exc}", file=sys.stderr)
         return 2
     print(
-        f"{SWEEP.name}: {sweep.design.kind} ({sweep.design.structure.key}), "
+        f"{args.sweep.name}: {sweep.design.kind} ({sweep.design.structure.key}), "
         f"{len(sweep.variables)} parameters, {args.samples} samples, engine {args.engine}, "
         f"{args.threads} thread(s), chunk {args.chunk}"
     )
@@ -116,6 +208,10 @@ def main(argv: list[str] | None = None) -> int:
         compare_matrices(sweep, args.matrix_samples)
     if args.batch_samples:
         time_batch(sweep, args.batch_samples)
+    if args.ratio_samples:
+        ratios(sweep, args.ratio_samples, args.threads_samples, args.control_samples, args.repeat)
+    if not args.samples:
+        return 0
     rss_before = _peak_rss_mb()
     with tempfile.TemporaryDirectory() as tmp:
         out = args.keep or Path(tmp)

@@ -11,7 +11,9 @@ One 30 s single-FCA bench run (the nonlinear 3-mass FCA, LOW_F: ±1 cm at 0.217 
 
 then all eleven bench tests on the three-FCA rig and the full verification of the main study's
 best design (``tests/verify/best_design.json``), each as a multiple of one ``models.runs`` run.
-Ratios are what to compare across machines (absolute speeds differ ~3×).
+Ratios are what to compare across machines (absolute speeds differ ~3×). Each line gives the
+wall time and the process's CPU time (``time.process_time``): on a machine shared with other
+jobs the CPU time, which the others' load barely moves, is the one to take ratios of.
 
     python benchmarks/bench_verify.py [--repeat 5]
 """
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +37,16 @@ from swashlab.models.replay import Rig
 from swashlab.models.runs import TOLERANCES, Waveform, run, start_state
 
 BEST = Path(__file__).resolve().parents[1] / "tests" / "verify" / "best_design.json"
+
+
+def cpu_of(fn, repeat: int = 1) -> float:
+    """Smallest process CPU time [s] of ``repeat`` calls of ``fn``."""
+    times = []
+    for _ in range(repeat):
+        start = time.process_time()
+        fn()
+        times.append(time.process_time() - start)
+    return min(times)
 
 
 def main() -> None:
@@ -60,6 +73,9 @@ def main() -> None:
     pairs = [(best_of(today, 1), best_of(new, 1)) for _ in range(args.repeat)]
     t_today = min(a for a, _ in pairs)
     t_new = min(b for _, b in pairs)
+    cpu_pairs = [(cpu_of(today), cpu_of(new)) for _ in range(args.repeat)]
+    c_today = min(a for a, _ in cpu_pairs)
+    c_new = min(b for _, b in cpu_pairs)
     deviation = np.abs(fast["x_p"] - reference["x_p"]).max()
 
     f, _ = system.functions()
@@ -89,9 +105,12 @@ def main() -> None:
     rig = Rig(params)
     replay(rig, ["FWD_CYC"])  # build the rig's integrator
     t_bench = best_of(lambda: replay(rig, []), 1)
+    c_bench = cpu_of(lambda: replay(rig, []))
     design = design_from_dict(json.loads(BEST.read_text())["design"])
     verify_design(design, quick=True)  # build the design's rigs
     t_verify = best_of(lambda: verify_design(design), 1)
+    c_verify = cpu_of(lambda: verify_design(design))
+    c_new_after = cpu_of(new, args.repeat)  # the unit again, after the long measurements
 
     print("One 30 s single-FCA bench run (nonlinear 3-mass, LOW_F; best of runs, built)")
     print(f"  models.simulation.simulate (today)  {t_today * 1e3:8.1f} ms")
@@ -108,6 +127,17 @@ def main() -> None:
         ("Full verification of the best design", t_verify),
     ):
         print(f"  {label:37s} {seconds:7.2f} s    {seconds / t_new:5.0f}x one models.runs run")
+    unit = min(c_new, c_new_after)
+    print("CPU time (process_time; best of runs)")
+    print(
+        f"  simulate {c_today * 1e3:.1f} ms, models.runs.run {c_new * 1e3:.1f} ms "
+        f"(again after the rig runs: {c_new_after * 1e3:.1f} ms): {c_today / c_new:.2f}x faster"
+    )
+    for label, seconds in (
+        ("All eleven bench tests on the rig", c_bench),
+        ("Full verification of the best design", c_verify),
+    ):
+        print(f"  {label:37s} {seconds:7.2f} s    {seconds / unit:5.0f}x one models.runs run")
 
 
 if __name__ == "__main__":

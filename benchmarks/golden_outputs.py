@@ -51,8 +51,14 @@ COMMANDS: tuple[tuple[str, ...], ...] = (
             ("study", "report", f"studies/{study}.toml"),
         )
     ),
-    ("study", "report", "studies/pareto.toml", "studies/pareto-extended.toml",
-     "--out", "figures/pareto-both"),
+    (
+        "study",
+        "report",
+        "studies/pareto.toml",
+        "studies/pareto-extended.toml",
+        "--out",
+        "figures/pareto-both",
+    ),
     ("sweep", "studies/robust-sweep.toml", "--samples", "10000", "--no-progress", "--json"),
     ("table", "run", "studies/gain-schedule.toml", "--quick"),
     ("export", "studies/results/gain-schedule", "--format", "csv"),
@@ -86,12 +92,18 @@ MASKS: tuple[tuple[re.Pattern[str], str], ...] = (
     (re.compile(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(\.\d+)?([+-]\d\d:\d\d|Z)?"), "<time>"),
     (re.compile(r"\d{4}-\d\d-\d\d \d\d:\d\d(:\d\d)?( UTC)?"), "<time>"),
     (re.compile(r"\b\d+(\.\d+)?\s?(s|ms|min)\b(?![a-z])"), "<dur>"),
-    (re.compile(r"\"(wall_time_s|elapsed_s|seconds|duration_s|time_s|wall_s)\": [0-9.e+-]+"),
-     r'"\1": <dur>'),
-    (re.compile(r"\"(swashlab|casadi|numpy|scipy|optuna|control|cvxpy|python|platform|"
-                r"pyarrow|matplotlib|pydantic|host|machine|code_sha256|"
-                r"source_sha256)\": \"[^\"]*\""),
-     r'"\1": <v>'),
+    (
+        re.compile(r"\"(wall_time_s|elapsed_s|seconds|duration_s|time_s|wall_s)\": [0-9.e+-]+"),
+        r'"\1": <dur>',
+    ),
+    (
+        re.compile(
+            r"\"(swashlab|casadi|numpy|scipy|optuna|control|cvxpy|python|platform|"
+            r"pyarrow|matplotlib|pydantic|host|machine|code_sha256|"
+            r"source_sha256)\": \"[^\"]*\""
+        ),
+        r'"\1": <v>',
+    ),
     (re.compile(r"\"\w*seconds\w*\": [0-9.e+-]+"), '"seconds": <dur>'),
     (re.compile(r"run time \[s\](</td><td class=\"num\">| \| )[0-9.]+"), r"run time [s]\1<dur>"),
     (re.compile(r"[0-9.]+ µs/sample"), "<µs>/sample"),
@@ -111,24 +123,39 @@ def record(swashlab: Path, out: Path) -> None:
     if out.exists():
         shutil.rmtree(out)
     work = out / "work"
-    shutil.copytree(ROOT / "studies", work / "studies",
-                    ignore=shutil.ignore_patterns("results"))
+    shutil.copytree(ROOT / "studies", work / "studies", ignore=shutil.ignore_patterns("results"))
     (work / "figures").mkdir()
     log = []
     for index, args in enumerate(COMMANDS):
         start = time.perf_counter()
-        done = subprocess.run([str(swashlab), *args], cwd=work, capture_output=True, text=True,
-                              env={"PATH": "/usr/bin:/bin", "OPENBLAS_NUM_THREADS": "1",
-                                   "HOME": str(out), "MPLBACKEND": "Agg"})
+        done = subprocess.run(
+            [str(swashlab), *args],
+            cwd=work,
+            capture_output=True,
+            text=True,
+            env={
+                "PATH": "/usr/bin:/bin",
+                "OPENBLAS_NUM_THREADS": "1",
+                "HOME": str(out),
+                "MPLBACKEND": "Agg",
+            },
+        )
         seconds = time.perf_counter() - start
         (out / f"{index:02d}.out").write_text(
             f"$ swashlab {' '.join(args)}\nexit {done.returncode}\n{done.stdout}\n--- stderr\n"
-            f"{done.stderr}", encoding="utf-8")
+            f"{done.stderr}",
+            encoding="utf-8",
+        )
         log.append({"args": args, "exit": done.returncode, "seconds": round(seconds, 2)})
         print(f"{seconds:7.1f} s  exit {done.returncode}  swashlab {' '.join(args)}", flush=True)
     python = swashlab.parent / "python"
-    done = subprocess.run([str(python), "-c", PYTHON_EXAMPLE], cwd=work, capture_output=True,
-                          text=True, env={"PATH": "/usr/bin:/bin", "OPENBLAS_NUM_THREADS": "1"})
+    done = subprocess.run(
+        [str(python), "-c", PYTHON_EXAMPLE],
+        cwd=work,
+        capture_output=True,
+        text=True,
+        env={"PATH": "/usr/bin:/bin", "OPENBLAS_NUM_THREADS": "1"},
+    )
     (out / "python-example.out").write_text(done.stdout + done.stderr, encoding="utf-8")
     (out / "timings.json").write_text(json.dumps(log, indent=1), encoding="utf-8")
 
@@ -183,11 +210,17 @@ def compare(before: Path, after: Path) -> int:
             tb = mask(b.read_text(encoding="utf-8", errors="replace"))
             problem = None
             if ta != tb:
-                line = next(i for i, (x, y) in enumerate(zip([*ta.splitlines(), ""],
-                                                             [*tb.splitlines(), ""], strict=False))
-                            if x != y)
-                problem = (f"line {line + 1}: {ta.splitlines()[line:line + 1]} != "
-                           f"{tb.splitlines()[line:line + 1]}")
+                line = next(
+                    i
+                    for i, (x, y) in enumerate(
+                        zip([*ta.splitlines(), ""], [*tb.splitlines(), ""], strict=False)
+                    )
+                    if x != y
+                )
+                problem = (
+                    f"line {line + 1}: {ta.splitlines()[line : line + 1]} != "
+                    f"{tb.splitlines()[line : line + 1]}"
+                )
         if problem:
             differences.append(f"{name}: {problem}")
     for line in differences:

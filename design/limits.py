@@ -4,8 +4,10 @@ A budget beyond these is not a bigger experiment but a typo (``trials = 10**15``
 run until killed and fill the disk; it is refused in milliseconds with one line naming the field
 and the limit. The limits are chosen from what this 2-core machine and a cluster can do:
 a cluster-day of the fastest evaluation, and a memory use that fits one node.
-Base layer (imports nothing of swashlab). ``docs/study-format.md``, ``docs/sweep-format.md``
-and ``docs/gain-tables.md`` state them for users.
+The physical ranges of the command line's numbers (:data:`RANGES`, :func:`stroke_range`) are
+here too, so that every command checks a flag the same way. Base layer (imports only the error
+classes of swashlab). ``docs/study-format.md``, ``docs/sweep-format.md`` and
+``docs/gain-tables.md`` state them for users.
 
 >>> MAX_TRIALS, LIMITS["trials"].value
 (1000000, 1000000)
@@ -13,7 +15,10 @@ and ``docs/gain-tables.md`` state them for users.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
+
+from swashlab.models.errors import BadInput
 
 __all__ = [
     "LIMITS",
@@ -32,7 +37,10 @@ __all__ = [
     "MAX_TABLE_BYTES",
     "MAX_TRIALS",
     "MAX_WORKERS",
+    "RANGES",
     "Limit",
+    "Range",
+    "stroke_range",
 ]
 
 
@@ -98,3 +106,65 @@ LIMITS: dict[str, Limit] = {
     "nesting": Limit(MAX_NESTING, "the formats need 3; deeper exhausts the parser"),
 }
 """Every limit by the name of the field or flag it bounds."""
+
+
+class Range(NamedTuple):
+    """The physical range of a number a flag gives: ``low``/``high`` in ``unit`` (None: no
+    bound), ``low_open`` when ``low`` itself is refused, and why the range is that."""
+
+    low: float | None
+    high: float | None
+    unit: str
+    reason: str
+    low_open: bool = False
+
+    def text(self) -> str:
+        """The range as a message states it: ``in (0, 600] s``, ``within ±0.04 m``, ``finite``."""
+        unit = f" {self.unit}" if self.unit else ""
+        low, high = _shown(self.low), _shown(self.high)
+        if self.low is None and self.high is None:
+            return "a finite number"
+        if self.high is None:
+            return f"{'>' if self.low_open else '>='} {low}{unit}"
+        if self.low is None:
+            return f"<= {high}{unit}"
+        if self.low == -self.high and not self.low_open:
+            return f"within ±{high}{unit}"
+        return f"in {'(' if self.low_open else '['}{low}, {high}]{unit}"
+
+    def check(self, flag: str, value: float) -> float:
+        """``value`` if finite and inside the range, else one line naming ``flag`` and it."""
+        low_ok = self.low is None or (value > self.low if self.low_open else value >= self.low)
+        if not (math.isfinite(value) and low_ok and (self.high is None or value <= self.high)):
+            why = f" ({self.reason})" if self.reason else ""
+            raise BadInput(f"{flag}: must be {self.text()}{why}, got {_shown(value)}")
+        return value
+
+
+def _shown(value: float | None) -> str:
+    return str(value) if value is None or isinstance(value, int) else f"{value:g}"
+
+
+def stroke_range(stroke_m: float, *, amplitude: bool = False) -> Range:
+    """Pilot inputs and FCA displacements within ``±stroke_m`` (the piston's half stroke);
+    an ``amplitude`` in (0, stroke_m]."""
+    reason = f"the FCA's ±{stroke_m * 1e3:g} mm stroke"
+    if amplitude:
+        return Range(0.0, stroke_m, "m", reason, low_open=True)
+    return Range(-stroke_m, stroke_m, "m", reason)
+
+
+RANGES: dict[str, Range] = {
+    "duration_s": Range(0.0, 600.0, "s", "a bench test runs 30 s; longer is a runaway", True),
+    "damping_ratio": Range(0.0, 100.0, "", "a damping ratio: 7 as printed, 0.7 intended", True),
+    "side_m": Range(0.0, 10.0, "m", "the swashplate's side length, 0.6 m on the thesis rig", True),
+    "percent": Range(0.0, 99.0, "%", "±100 % or more takes a parameter to zero or below"),
+    "decay_steps": Range(0, 60, "", "bisection halvings: 60 reach double precision"),
+    "next_tests": Range(0, 100, "", "bench tests proposed; each one is a day on the rig"),
+    "seed": Range(0, 2**32 - 1, "", "a random seed: a non-negative 32-bit integer"),
+    "row": Range(0, MAX_SCHEDULE_POINTS - 1, "", "a gain table's row index"),
+    "samples": Range(0, MAX_SWEEP_SAMPLES, "", LIMITS["samples"].reason),
+    "value": Range(None, None, "", ""),
+}
+"""The physical range of every command-line number by what it is (the stroke-bound ones come
+from :func:`stroke_range` with the design's stroke): ``RANGES[key].check(flag, value)``."""

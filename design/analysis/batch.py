@@ -26,6 +26,7 @@ import numpy as np
 from swashlab.design.analysis import metrics
 from swashlab.design.analysis.batch_metrics import channel_metrics
 from swashlab.design.analysis.contract import Evaluator, evaluator_keys
+from swashlab.design.analysis.load import LOAD_FREQUENCIES_HZ, LOAD_KEYS, band_minimum
 from swashlab.design.analysis.modal import ModalStack, phase_from_dc, phase_margins_from_t
 from swashlab.design.analysis.registry import REGISTRY
 from swashlab.design.analysis.threads import one_blas_thread
@@ -100,6 +101,9 @@ class BatchEvaluator(Evaluator):
     ----------
     kind, structure, params, controller:
         The design's fixed part; ``variables`` overwrite entries of the parameter vector.
+    load:
+        Also compute the load metrics ``<output>.<key>`` of :data:`.load.LOAD_KEYS` (dynamic
+        stiffness [N/m], :func:`.load.band_minimum`); off by default (not in the contract).
     """
 
     def __init__(
@@ -109,6 +113,8 @@ class BatchEvaluator(Evaluator):
         params: PlantParameters,
         controller: ControllerParameters,
         variables: Sequence[str],
+        *,
+        load: bool = False,
     ) -> None:
         check_parameters(kind, params)
         check_overrides(kind, [v for v in variables if v in PlantParameters.names()])
@@ -120,6 +126,7 @@ class BatchEvaluator(Evaluator):
         self.base = self.model.parameter_vector(params, controller.vector())
         self.outputs = position_outputs(kind)
         self.rotor_output = self.outputs[-1]
+        self.load = load
         self._maps: dict[tuple[int, int], object] = {}
         self._patterns: dict[int, list] = {}
 
@@ -127,7 +134,10 @@ class BatchEvaluator(Evaluator):
     def keys(self) -> tuple[str, ...]:
         """The keys :meth:`evaluate` returns with its default options."""
         names = {s.name for s in self.model.outputs}
-        return evaluator_keys(self.outputs, [k for s, k in USAGE.items() if s in names])
+        keys = evaluator_keys(self.outputs, [k for s, k in USAGE.items() if s in names])
+        if self.load:
+            keys += tuple(f"{o}.{k}" for o in self.outputs for k in LOAD_KEYS)
+        return keys
 
     def parameter_matrix(self, values: np.ndarray) -> np.ndarray:
         """The model's parameter vector per row of ``values``: (n_parameters, N)."""
@@ -217,6 +227,32 @@ class BatchEvaluator(Evaluator):
             result.update(self._usage(modal, b, c, d, stable & np.isfinite(f_b), f_b, amplitude))
         if margins:
             result["phase_margin_deg"] = self._phase_margin(p, modal, stable)
+        if self.load:
+            result.update(self._load(modal, b, c, d))
+        return result
+
+    def _load(
+        self, modal: ModalStack, b: np.ndarray, c: np.ndarray, d: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """The load metrics (:mod:`.load`) of every position output; nan where unstable."""
+        out_names = [s.name for s in self.model.outputs]
+        i_f = [s.name for s in self.model.inputs].index("F_ext")
+        stable = modal.stable
+        result = {}
+        for output in self.outputs:
+            o = out_names.index(output)
+            bo, co, do = b[:, :, i_f], c[:, o, :], d[:, o, i_f]
+            r = modal.residues(bo, co)
+
+            def stiffness(f_hz, r=r, bo=bo, co=co, do=do):
+                with np.errstate(divide="ignore"):
+                    return 1.0 / np.abs(modal.response(r, bo, co, do, 2 * np.pi * f_hz))
+
+            k_min, _ = band_minimum(stiffness, bo.shape[0])
+            named = np.tile(np.asarray(LOAD_FREQUENCIES_HZ, float), (bo.shape[0], 1))
+            at = stiffness(named)
+            for key, value in zip(LOAD_KEYS, (k_min, *at.T), strict=True):
+                result[f"{output}.{key}"] = np.where(stable, value, np.nan)
         return result
 
     @one_blas_thread

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
+from swashlab.design.analysis import kernels
 from swashlab.design.analysis.modal import (
     ModalStack,
     dc_gain,
@@ -395,7 +396,10 @@ def certified_fast_path(lam: _C, r: _C, D: _F, level_sq: float) -> tuple[dict[st
     m_loc = local_ok.shape[1]
     lam_k = np.take_along_axis(lam, sel, axis=1)
     r_k = np.take_along_axis(r, sel, axis=1)
-    g_neg = D[:, None] + np.sum(r[:, None, :] / (-lam_k[:, :, None] - lam[:, None, :]), axis=2)
+    if kernels.available() and lam.shape[1] <= kernels.MAX_TERMS:  # bit-identical
+        g_neg = kernels.g_neg(lam_k, lam, r, D)
+    else:
+        g_neg = D[:, None] + np.sum(r[:, None, :] / (-lam_k[:, :, None] - lam[:, None, :]), axis=2)
     weight = np.where(lam_k.imag > 0.0, -4.0, -2.0)
     c = np.where(valid, weight * lam_k * r_k * g_neg, 0.0)
     mu = np.where(valid, -(lam_k * lam_k), -1.0 + 0.0j)
@@ -492,12 +496,22 @@ def _blocked(
     return outs
 
 
+def _eval_rows(x: _F, model: _Model, rows: _I) -> tuple[_F, _F, _F]:
+    """:func:`_eval_points` at ``x`` (K, M), row i on the model of sample ``rows[i]``."""
+    if kernels.available():  # indexes the models in place instead of gathering them
+        return kernels.eval_points(x, model.mu, model.c, model.d2, rows=rows)
+    return _eval_points(x, model.mu[rows], model.c[rows], model.d2[rows])
+
+
 def _eval_points(x: _F, mu: _C, c: _C, d2: _F) -> tuple[_F, _F, _F]:
     """``F``, ``dF/dx`` and ``d²F/dx²`` at ``x (K, M)`` for models ``mu, c (K, m)``.
 
     With ``x − μ_k = u − jq`` and ``c_k = α + jβ``: ``1/(x − μ_k) = (u + jq)/(u² + q²)``, and
     the real parts of ``c_k w``, ``c_k w²``, ``c_k w³`` are written out in real arithmetic.
+    Compiled (bit-identical) by :func:`.kernels.eval_points` when a C compiler is available.
     """
+    if kernels.available():
+        return kernels.eval_points(x, mu, c, d2)
     F = np.empty_like(x)
     F[...] = d2[:, None]
     F1 = np.zeros_like(x)
@@ -609,8 +623,7 @@ def _certify_all(
         mid = mid[keep]
         if iv.s.size == 0:
             break
-        mu, c, d2 = model.mu[iv.s], model.c[iv.s], model.d2[iv.s]
-        Fm, F1m, F2m = (v[:, 0] for v in _eval_points(mid[:, None], mu, c, d2))
+        Fm, F1m, F2m = (v[:, 0] for v in _eval_rows(mid[:, None], model, iv.s))
         two = np.concatenate
         iv = _Intervals(
             s=two([iv.s, iv.s]),
@@ -658,6 +671,11 @@ def _certify(
     and the interval is not flat to 1e-10), ``upper`` (an upper bound of ``F`` on it) and
     ``fmax`` (the larger end value).
     """
+    if kernels.available() and model.mu.shape[1] <= kernels.MAX_TERMS:  # bit-identical, fused
+        per_model = (model.mu, model.absc, model.d2, L2, zero_dc, x_peak_max)
+        if isinstance(rows, slice):  # a block of samples: views, row i is model i
+            return kernels.certify_fm(ends, *(v[rows] for v in per_model), _SLACK, _TINY_REL)
+        return kernels.certify_fm(ends, *per_model, _SLACK, _TINY_REL, rows=rows)
     a, b, Fa, F1a, F2a, Fb, F1b, F2b = ends
     mu, absc = model.mu[rows], model.absc[rows]
     d2, L2, zero_dc, x_peak_max = (v[rows, None] for v in (model.d2, L2, zero_dc, x_peak_max))
@@ -775,9 +793,7 @@ def _newton(
         if idx.size == 0:
             break
         xi = x[idx]
-        F, F1, F2 = (
-            v[:, 0] for v in _eval_points(xi[:, None], model.mu[idx], model.c[idx], model.d2[idx])
-        )
+        F, F1, F2 = (v[:, 0] for v in _eval_rows(xi[:, None], model, idx))
         xn, inside, conv = update(idx, xi, F, F1, F2)
         x[idx] = np.where(
             conv,

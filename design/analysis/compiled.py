@@ -25,7 +25,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["BatchFunction", "batch_function", "cache_dir"]
+__all__ = ["BatchFunction", "batch_function", "cache_dir", "load_library"]
 
 _FLAGS = ("-O2", "-fPIC", "-shared")
 _DRIVER = """
@@ -185,6 +185,25 @@ class BatchFunction:
             )
             os.replace(built, target)
         return target
+
+
+def load_library(code: str, stem: str, flags: tuple[str, ...]) -> tuple[ctypes.CDLL | None, str]:
+    """Plain C ``code`` compiled once with ``flags`` (cached as ``compiled/<stem>-<sha>.so``).
+
+    Returns the loaded library and ``""``, or ``None`` and the reason (``SWASHLAB_NO_COMPILE``,
+    no compiler, a failed build), so that callers fall back to their numpy path.
+    """
+    if os.environ.get("SWASHLAB_NO_COMPILE"):
+        return None, "SWASHLAB_NO_COMPILE is set"
+    compiler = shlex.split(os.environ.get("CC", "cc"))
+    if not compiler or shutil.which(compiler[0]) is None:
+        return None, f"no C compiler ({os.environ.get('CC', 'cc')!r} not found)"
+    command = [*compiler, *flags]
+    key = hashlib.sha256((code + "\0" + " ".join(command)).encode()).hexdigest()[:24]
+    try:
+        return ctypes.CDLL(str(BatchFunction._build(code, command, f"{stem}-{key}"))), ""
+    except (OSError, subprocess.SubprocessError) as exc:
+        return None, f"compilation failed ({' '.join(str(exc).split())[:200]})"
 
 
 def batch_function(

@@ -20,6 +20,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from swashlab.design.analysis import metrics
+from swashlab.design.analysis.load import load_metrics
 from swashlab.design.analysis.registry import REGISTRY
 from swashlab.design.analysis.threads import one_blas_thread
 from swashlab.design.loop.design import Design
@@ -84,6 +85,8 @@ class Evaluation:
     poles: metrics.PoleData
     sine_usage: Usage | None
     step_usage: Usage | None
+    load: dict[str, dict[str, float]] | None = None
+    """Per position output, :func:`~swashlab.design.analysis.load.load_metrics` [N/m, Hz]."""
 
     def to_dict(self) -> dict:
         return {
@@ -107,6 +110,7 @@ class Evaluation:
             ],
             "sine_usage": _usage_dict(self.sine_usage),
             "step_usage": _usage_dict(self.step_usage),
+            "load": self.load,
         }
 
 
@@ -209,7 +213,8 @@ def evaluate(
         f_usage = channels[design.rotor_output].bandwidth_hz
     sine = sine_usage(ss, usage_amplitude_m, f_usage) if math.isfinite(f_usage) else None
     step = step_usage(ss, usage_amplitude_m)
-    return Evaluation(True, max_real, channels, margins, pole_data, sine, step)
+    load = {o: load_metrics(ss, o) for o in outputs}
+    return Evaluation(True, max_real, channels, margins, pole_data, sine, step, load)
 
 
 def evaluate_strategies(items: list[Strategy]) -> list[tuple[Strategy, Evaluation]]:

@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from swashlab.design.analysis import stability
+from swashlab.design.analysis import kernels, stability
 
 _F = NDArray[np.float64]
 _C = NDArray[np.complex128]
@@ -153,20 +153,11 @@ def interval_sums(
     ``S_(2j+1) ≤ √(S_2j S_(2j+2))`` with ``S_0 = Σ|c_k|``; ``exact_tail`` forms ``S_1`` exactly
     on the tails. ``highest`` is 4 or 6.
     """
-    even = [np.zeros_like(a) for _ in range(highest // 2)]
     mur, mui = mu.real, mu.imag
-    for k in range(mu.shape[1]):
-        p = mur[:, k : k + 1]
-        with np.errstate(invalid="ignore"):
-            dx = np.maximum(np.maximum(a - p, p - b), 0.0)  # distance to the segment, along x
-        dx *= dx
-        dx += mui[:, k : k + 1] ** 2
-        inv_d2 = np.reciprocal(dx, out=dx)  # 1/d_k²
-        t = absc[:, k : k + 1] * inv_d2
-        for j, s in enumerate(even):
-            if j:
-                t *= inv_d2
-            s += t
+    if kernels.available():  # the same loop compiled (bit-identical)
+        even = kernels.interval_even_sums(a, b, mu, absc, highest // 2)
+    else:
+        even = _even_sums(a, b, mur, mui, absc, highest // 2)
     s2, s4 = even[0], even[1]
     s1 = np.sqrt(absc.sum(axis=1, keepdims=True) * s2)
     if exact_tail:
@@ -179,6 +170,24 @@ def interval_sums(
     if highest == 6:
         out += (np.sqrt(s4 * even[2]), even[2])
     return out
+
+
+def _even_sums(a: _F, b: _F, mur: _F, mui: _F, absc: _F, count: int) -> list[_F]:
+    """``Σ_k |c_k|/d_k^(2j)``, j = 1 … count, with d_k the distance from μ_k to [a, b]."""
+    even = [np.zeros_like(a) for _ in range(count)]
+    for k in range(mur.shape[1]):
+        p = mur[:, k : k + 1]
+        with np.errstate(invalid="ignore"):
+            dx = np.maximum(np.maximum(a - p, p - b), 0.0)  # distance to the segment, along x
+        dx *= dx
+        dx += mui[:, k : k + 1] ** 2
+        inv_d2 = np.reciprocal(dx, out=dx)  # 1/d_k²
+        t = absc[:, k : k + 1] * inv_d2
+        for j, s in enumerate(even):
+            if j:
+                t *= inv_d2
+            s += t
+    return even
 
 
 # --- gain crossovers from the closed loop ----------------------------------------------------
@@ -197,6 +206,8 @@ def _h(x: _F, mu: _C, c: _C, e: _F) -> tuple[_F, _F]:
     c_k = α + jβ, Re(c/(x − μ)) = (αu − βq)/(u² + q²) and
     Re(c/(x − μ)²) = (α(u² − q²) − 2βuq)/(u² + q²)².
     """
+    if kernels.available() and (x.shape[1] > 1 or mu.shape[1] <= kernels.MAX_TERMS):
+        return kernels.h_points(x, mu, c, e)
     mur, mui, cr, ci = mu.real, mu.imag, c.real, c.imag
     if x.shape[1] == 1:  # one point per model: vectorise over the terms instead
         u = x - mur
@@ -220,10 +231,26 @@ def _h(x: _F, mu: _C, c: _C, e: _F) -> tuple[_F, _F]:
     return h, dh
 
 
+def _h_rows(x: _F, mu: _C, c: _C, e: _F, rows: _I) -> tuple[_F, _F]:
+    """:func:`_h` at ``x`` (K, M), row i on the model ``rows[i]`` of ``mu, c, e``."""
+    if kernels.available() and (x.shape[1] > 1 or mu.shape[1] <= kernels.MAX_TERMS):
+        return kernels.h_points(x, mu, c, e, rows=rows)
+    return _h(x, mu[rows], c[rows], e[rows])
+
+
 def _certify(
     a: _F, b: _F, ha: _F, hb: _F, da: _F, db: _F, mu: _C, absc: _F, e: _F
 ) -> tuple[_B, _B]:
     """(no crossing, exactly one crossing) on intervals [a, b] of h (rigorous bounds)."""
+    if kernels.available() and mu.shape[1] <= kernels.MAX_TERMS:  # bit-identical, fused
+        return kernels.certify_h(a, b, ha, hb, da, db, mu, absc, e, _SLACK)
+    return _certify_numpy(a, b, ha, hb, da, db, mu, absc, e)
+
+
+def _certify_numpy(
+    a: _F, b: _F, ha: _F, hb: _F, da: _F, db: _F, mu: _C, absc: _F, e: _F
+) -> tuple[_B, _B]:
+    """:func:`_certify` in numpy (without a C compiler)."""
     finite = np.isfinite(b)
     s1, s2, s3, s4 = interval_sums(a, b, mu, absc)
     hw = np.where(finite, 0.5 * (b - a), 0.0)
@@ -307,27 +334,17 @@ def phase_margins_from_t(lam: _C, r: _C, dd: _F) -> tuple[_F, _B]:
                 100.0 * np.maximum(a, 1e-300),
                 np.where((a > 0) & (b > 4 * a), np.sqrt(a * b), 0.5 * (a + b)),
             )
-        mus, abss, es = mu[s], absc[s], e[s]
-        hm, dm = (v[:, 0] for v in _h(mid[:, None], mus, c[s], es))
+        hm, dm = (v[:, 0] for v in _h_rows(mid[:, None], mu, c, e, s))
         s = np.concatenate([s, s])
-        mus, abss, es = np.concatenate([mus, mus]), np.concatenate([abss, abss]), np.r_[es, es]
         a, b = np.concatenate([a, mid]), np.concatenate([mid, b])
         ha, hb = np.concatenate([ha, hm]), np.concatenate([hm, hb])
         da, db = np.concatenate([da, dm]), np.concatenate([dm, db])
-        none, one = (
-            v[:, 0]
-            for v in _certify(
-                a[:, None],
-                b[:, None],
-                ha[:, None],
-                hb[:, None],
-                da[:, None],
-                db[:, None],
-                mus,
-                abss,
-                es,
-            )
-        )
+        ends = tuple(v[:, None] for v in (a, b, ha, hb, da, db))
+        if kernels.available() and mu.shape[1] <= kernels.MAX_TERMS:  # models indexed in place
+            none, one = kernels.certify_h(*ends, mu, absc, e, _SLACK, rows=s)
+        else:
+            none, one = _certify_numpy(*ends, mu[s], absc[s], e[s])
+        none, one = none[:, 0], one[:, 0]
         found.append((s[one], a[one], b[one], ha[one], hb[one]))
         todo = ~(none | one)
         s, a, b, ha, hb, da, db = (v[todo] for v in (s, a, b, ha, hb, da, db))

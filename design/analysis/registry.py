@@ -35,10 +35,12 @@ Scope = Literal["channel", "loop", "usage"]
 """``channel``: one per x_i -> output channel (needs an output); ``loop``/``usage``: none."""
 Direction = Literal["higher", "lower", "none"]
 """Which way is better for a design, ``none`` when neither is (a frequency, a gain)."""
-Source = Literal["poles", "frequency", "phase", "step", "margin", "usage"]
+Source = Literal["poles", "frequency", "phase", "step", "margin", "usage", "load"]
 """What computes the metric: the closed-loop poles, the certified frequency metrics of a
-channel, the phase at a frequency, the step response, the loop broken at the valve, or the
-usage signals' responses to a pilot input."""
+channel, the phase at a frequency, the step response, the loop broken at the valve, the
+usage signals' responses to a pilot input, or the outputs' responses to the load force
+(:mod:`~swashlab.design.analysis.load`; the batched evaluator computes them when built with
+``load=True``, the sweep does not)."""
 Study = Literal["objective", "constraint"] | None
 """What a study file may do with the metric: optimise (and bound) it, only bound it, or
 neither (an evaluator output the sweep and tables keep)."""
@@ -177,6 +179,19 @@ _METRICS: tuple[Metric, ...] = (
     _usage("step", "Q_L", "flow_l_per_min", "L/min", "load flow |Q_L|", "flow", batched=False),
     _usage("step", "x_p", "piston_travel_m", "m", "piston travel |x_p|", "piston travel",
            batched=False),
+    *(
+        Metric(
+            key, "N/m", "channel", "higher", "load",
+            f"dynamic stiffness |F_ext/output|(j2πf) {what}, pilot at rest (output x_p: the "
+            "FCA's; x_R: the inverse of the rotor output's response to load)",
+            label, f"load.{{output}}.{key}", key, "objective",
+        )
+        for key, what, label in (
+            ("load_stiffness_min_n_per_m", "minimum over 0.1–20 Hz", "min dynamic stiffness"),
+            ("load_stiffness_n_per_m_at_1hz", "at 1 Hz", "dynamic stiffness @ 1 Hz"),
+            ("load_stiffness_n_per_m_at_10hz", "at 10 Hz", "dynamic stiffness @ 10 Hz"),
+        )
+    ),
 )  # fmt: skip
 
 _TABLE: tuple[tuple[str, str | None], ...] = (
@@ -301,6 +316,12 @@ class Registry:
         return tuple(dict.fromkeys(m.signal for m in self.metrics if m.signal))  # type: ignore[misc]
 
     # ---- sweeps -------------------------------------------------------------------------
+
+    def sweep_key(self, metric: str, output: str | None) -> str | None:
+        """The sweep's column of a metric, or None when the sweep does not compute it (the
+        exact-only metrics and the ``load`` metrics)."""
+        m = self.get(metric)
+        return None if m is None or m.source == "load" else self.batch_key(metric, output)
 
     def sweep_outputs(self, metric: str) -> Source | None:
         """``frequency`` or ``phase`` when a constraint on ``metric`` needs its own channel."""

@@ -11,6 +11,7 @@ from swashlab.design.cli.output import print_json, table
 from swashlab.design.verify.bench import ALL_TESTS, replay, sine_row, step_row
 from swashlab.models import KINDS
 from swashlab.models.errors import BadInput
+from swashlab.models.parameter_files import file_overrides
 from swashlab.models.parameters import parse_assignments, thesis
 from swashlab.models.reads import check_overrides
 from swashlab.models.replay import Rig, SineReplay
@@ -37,6 +38,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     rep.add_argument(
         "--param", action="append", default=[], metavar="NAME=VALUE", help="override a parameter"
     )
+    rep.add_argument(
+        "--params",
+        default=None,
+        metavar="FILE",
+        help="a parameter-set file (e.g. from `swashlab identify`); --param wins",
+    )
     rep.add_argument("--plot", metavar="DIR", help="write one figure per test into DIR")
     rep.add_argument("--json", action="store_true", help="machine-readable output")
     rep.set_defaults(run=_replay)
@@ -53,7 +60,8 @@ def _cavitation(row: dict) -> str:
 def _replay(args: argparse.Namespace) -> int:
     overrides = parse_assignments(args.param)
     check_overrides(args.kind, overrides)
-    params = thesis(**overrides)
+    from_file = file_overrides(args.params, kind=args.kind) if args.params else {}
+    params = thesis(**{**from_file, **overrides})
     unknown = [n for n in args.tests if n not in ALL_TESTS]
     if unknown:
         raise BadInput(f"test {unknown[0]}: unknown; expected one of {', '.join(ALL_TESTS)}")

@@ -5,14 +5,18 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from swashlab.design.cli.common import add_design_options, args_design, design_values
+from swashlab.design.cli.numbers import add_number
 from swashlab.design.cli.output import print_json, table
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
 from swashlab.design.loop.design import Design
-from swashlab.design.robustness.certificate import Certificate, certify, parse_range
 from swashlab.models import PlantParameters
 from swashlab.models.errors import BadInput
+
+if TYPE_CHECKING:  # the certificate loads SciPy and cvxpy: imported when certifying
+    from swashlab.design.robustness.certificate import Certificate
 
 __all__ = ["register", "study_design"]
 
@@ -42,13 +46,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="an uncertain parameter and its interval (absolute, or ± per cent of the design's "
         "value); repeat for each parameter",
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--samples",
-        type=int,
+        "samples",
+        "Sobol samples of the box for the sampling check (0: none; default 4096)",
         default=4096,
-        help="Sobol samples of the box for the sampling check (0: none; default 4096)",
+        integer=True,
     )
-    parser.add_argument("--seed", type=int, default=0, help="Sobol scrambling seed")
+    add_number(parser, "--seed", "seed", "Sobol scrambling seed", default=0, integer=True)
     parser.add_argument(
         "--vertices",
         choices=("corners", "theta-box"),
@@ -61,11 +67,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="CLARABEL",
         help="the cvxpy SDP solver (default CLARABEL; SCS is first-order, looser)",
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--decay-steps",
-        type=int,
+        "decay_steps",
+        "bisection steps raising the proven decay rate (0: first certificate only)",
         default=6,
-        help="bisection steps raising the proven decay rate (0: first certificate only)",
+        integer=True,
     )
     parser.set_defaults(run=_run)
 
@@ -130,10 +138,8 @@ def _design(args: argparse.Namespace) -> Design:
 
 
 def _run(args: argparse.Namespace) -> int:
-    if args.samples < 0:
-        raise BadInput(f"--samples: must be >= 0, got {args.samples}")
-    if args.decay_steps < 0:
-        raise BadInput(f"--decay-steps: must be >= 0, got {args.decay_steps}")
+    from swashlab.design.robustness.certificate import certify, parse_range
+
     design = _design(args)
     ranges: dict[str, tuple[float, float]] = {}
     for text in args.range:

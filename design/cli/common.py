@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
+from swashlab.design.cli.numbers import add_at_argument, add_number
 from swashlab.design.loop.controller import (
     DESIGN_ALIASES,
     FEEDBACK_ACTUATORS,
@@ -70,10 +71,11 @@ def add_design_arguments(parser: argparse.ArgumentParser) -> None:
         choices=FEEDBACK_ACTUATORS,
         help="rotor feedback actuator (default: servo when f2_f1 > 0)",
     )
-    parser.add_argument(
+    add_number(
+        parser,
         "--servo-damping",
-        type=float,
-        help="servo damping ratio of eq. 4.3 (thesis as printed: 7)",
+        "damping_ratio",
+        "servo damping ratio of eq. 4.3 (thesis as printed: 7)",
     )
 
 
@@ -130,11 +132,6 @@ def plant_overrides(args: argparse.Namespace) -> dict[str, float]:
     path = getattr(args, "params", None)
     from_file = file_overrides(path, kind=getattr(args, "kind", None)) if path else {}
     return {**from_file, **parse_assignments(args.param)}
-
-
-def add_at_argument(parser: argparse.ArgumentParser, help: str) -> None:
-    """``--at VALUE``: a scheduling value to interpolate a gain table's design at."""
-    parser.add_argument("--at", type=float, metavar="VALUE", help=help)
 
 
 def add_design_options(parser: argparse.ArgumentParser) -> None:

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import TYPE_CHECKING
 
-from swashlab.design.analysis.evaluation import Usage, evaluate
-from swashlab.design.analysis.usage_limits import over_limits, usage_checks
 from swashlab.design.cli.common import add_at_argument, add_design_options, args_design
 from swashlab.design.cli.output import print_json, state_space_data, table
 from swashlab.models.errors import BadInput
 from swashlab.models.units import M3_PER_S_TO_L_PER_MIN
+
+if TYPE_CHECKING:  # the evaluation loads SciPy: imported when a design is evaluated
+    from swashlab.design.analysis.evaluation import Usage
 
 __all__ = ["register"]
 
@@ -69,6 +71,9 @@ def _run(args: argparse.Namespace) -> int:
         raise BadInput("--at: only with --table")
     design = args_design(args)
     params, structure, controller = design.params, design.structure, design.controller
+    from swashlab.design.analysis.evaluation import evaluate
+    from swashlab.design.analysis.usage_limits import over_limits, usage_checks
+
     result = evaluate(design)
     data = {
         "model": args.kind,

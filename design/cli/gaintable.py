@@ -16,7 +16,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from swashlab.design.cli.common import add_at_argument
+from swashlab.design.cli.numbers import add_at_argument
 from swashlab.design.cli.output import print_json, table
 from swashlab.models.errors import BadInput, SwashlabError
 
@@ -65,21 +65,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     imp.set_defaults(run=import_table)
 
 
+def _precheck(path: str) -> None:
+    """The file read and its study tables validated before the table machinery (Optuna,
+    CasADi) is imported, so that a bad file is refused in about a second (``load_schedule``
+    checks it all again, the ``[schedule]`` table included)."""
+    from swashlab.design.records import read_toml
+    from swashlab.design.study.schema import Study, StudyError, parameter_file_overrides
+
+    data, _ = read_toml(path, "study")
+    if not isinstance(data.get("schedule"), dict):
+        raise StudyError(path, "schedule", "missing or not a table (a [schedule] is required)")
+    rest = {k: v for k, v in data.items() if k != "schedule"}
+    rest = parameter_file_overrides(rest, Path(path).parent)  # [model] parameters = "FILE"
+    Study.from_dict(rest, source=str(path), base_dir=Path(path).parent)
+
+
 def _run(args: argparse.Namespace) -> int:
+    _precheck(args.file)
     from swashlab.design.gaintable.table import load_schedule, run_schedule
+    from swashlab.design.progress import Lines
 
     scheduled = load_schedule(args.file)
-    variable = scheduled.schedule.variable
-
-    def progress(done: int, total: int, row: dict) -> None:
-        if not args.json:
-            print(
-                f"point {done}/{total}: {variable} = {row[variable]:.6g}: {row['status']}, "
-                f"{'feasible' if row['feasible'] else 'INFEASIBLE'}",
-                file=sys.stderr,
-            )
-
-    record = run_schedule(scheduled, quick=args.quick, progress=progress)
+    record = run_schedule(scheduled, quick=args.quick, progress=Lines(sys.stderr))
     if args.json:
         print_json(record)
         return 0

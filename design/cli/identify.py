@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from swashlab.design.cli.numbers import add_number
 from swashlab.design.cli.output import print_json, table
-from swashlab.models.errors import BadInput
 
 __all__ = ["register"]
 
@@ -19,12 +19,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "identify", help="identify plant parameters from bench Bode points or time logs"
     )
     parser.add_argument("file", help="identification file (TOML, see docs/identify-format.md)")
-    parser.add_argument(
+    add_number(
+        parser,
         "--next-tests",
-        type=int,
+        "next_tests",
+        "propose the K bench tests that most shrink the intervals (D-optimal)",
         default=0,
+        integer=True,
         metavar="K",
-        help="propose the K bench tests that most shrink the intervals (D-optimal)",
     )
     parser.add_argument("--out", default=None, help="output folder (default: the file's results)")
     parser.add_argument("--json", action="store_true", help="print the record as JSON")
@@ -35,8 +37,6 @@ def _run(args: argparse.Namespace) -> int:
     from swashlab.design.identify.record import record_data, write_log_outputs, write_outputs
     from swashlab.design.identify.run import LogIdentification, identify
 
-    if args.next_tests < 0:
-        raise BadInput(f"--next-tests: must be >= 0, got {args.next_tests}")
     outcome = identify(args.file, next_count=args.next_tests)
     folder = Path(args.out).resolve() if args.out else outcome.results_dir
     if isinstance(outcome, LogIdentification):
@@ -89,7 +89,8 @@ def _run(args: argparse.Namespace) -> int:
         )
     )
     for t in outcome.proposals:
-        print(f"next test: sine {t.frequency_hz:.3f} Hz, ±{100 * t.amplitude_m:.1f} cm")
+        after = "; ".join(f"{k} [{lo:.4g}, {hi:.4g}]" for k, (lo, hi) in t.intervals.items())
+        print(f"next test: {t.label}; predicted 95% intervals after it: {after}")
     print(f"\nwrote {paths['parameters']}, {paths['record'].name}, {paths['report'].name}")
     return 0
 
@@ -120,5 +121,24 @@ def _log_result(outcome, paths: dict[str, Path], as_json: bool) -> int:
             ],
         )
     )
+    if len(outcome.candidates) > 1:
+        print(
+            table(
+                ["structure", "k", "AIC", "BIC", "validation RMS [um]", "IPOPT per start"],
+                [
+                    [
+                        c.label + (" *" if i == outcome.selected else ""),
+                        c.fit.k,
+                        f"{c.fit.aic:.1f}",
+                        f"{c.fit.bic:.1f}",
+                        "-" if c.validation_rms_m is None else f"{1e6 * c.validation_rms_m:.2f}",
+                        ", ".join(c.fit.start_statuses),
+                    ]
+                    for i, c in enumerate(outcome.candidates)
+                ],
+            )
+        )
+        chosen = outcome.candidates[outcome.selected].label
+        print(f"selected by {outcome.spec.identify.selection}: {chosen}")
     print(f"\nwrote {paths['parameters']}, {paths['record'].name}, {paths['report'].name}")
     return 0

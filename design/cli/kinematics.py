@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import math
 
+from swashlab.design.cli.numbers import add_number
 from swashlab.design.cli.output import print_json, table
+from swashlab.design.limits import stroke_range
 from swashlab.models.errors import BadInput
 from swashlab.models.kinematics import (
     SwashplateGeometry,
@@ -42,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--lon", type=float, metavar="M", help="longitudinal cyclic [m]")
     parser.add_argument("--lat", type=float, metavar="M", help="lateral cyclic [m]")
-    parser.add_argument("--side", type=float, default=0.6, help="swashplate side length [m]")
+    add_number(parser, "--side", "side_m", "swashplate side length [m]", default=0.6)
     parser.add_argument("--json", action="store_true", help="machine-readable output")
     parser.set_defaults(run=_run)
 
@@ -50,18 +52,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _within_stroke(flag: str, values: list[float], stroke_m: float) -> None:
     """One line naming ``flag`` and the range if a value is not finite or beyond the stroke."""
     for value in values:
-        if not math.isfinite(value) or abs(value) > stroke_m:
-            shown = value if len(values) == 1 else " ".join(f"{v:g}" for v in values)
-            raise BadInput(
-                f"{flag}: must be within ±{stroke_m:g} m (the FCA's ±{stroke_m * 1e3:g} mm "
-                f"stroke), got {shown}"
-            )
+        stroke_range(stroke_m).check(flag, value)
 
 
 def _check_inputs(args: argparse.Namespace) -> None:
     """The flags against their physical ranges, before any kinematics is computed."""
-    if not (math.isfinite(args.side) and args.side > 0):
-        raise BadInput(f"--side: must be a positive length in metres, got {args.side}")
     stroke = thesis().piston_half_stroke
     if args.fca is not None:
         _within_stroke("--fca", list(args.fca), stroke)

@@ -7,10 +7,10 @@ import time
 
 import numpy as np
 
+from swashlab.design.cli.numbers import add_number
 from swashlab.design.cli.output import SIGNAL_FIELDS, print_json, state_space_data, table
 from swashlab.models import KINDS, linear_model, nonlinear_model, parameter_info, thesis
 from swashlab.models.bench import BENCH_SINE_TESTS, run_bench_test
-from swashlab.models.errors import BadInput
 from swashlab.models.parameter_files import file_overrides
 from swashlab.models.parameters import PlantParameters, parse_assignments
 from swashlab.models.reads import check_overrides
@@ -50,7 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     sim = commands.add_parser("simulate", help="a thesis bench sine test on the nonlinear model")
     sim.add_argument("test", choices=tuple(BENCH_SINE_TESTS), help="thesis 3.1.4.2 test name")
     sim.add_argument("--kind", choices=KINDS, default="3mass", help=_KIND + " (default 3mass)")
-    sim.add_argument("--duration", type=float, default=30.0, help="simulated time [s]")
+    add_number(sim, "--duration", "duration_s", "simulated time [s] (at most 600)", default=30.0)
     _params(sim)
     sim.set_defaults(run=_simulate)
 
@@ -180,8 +180,6 @@ def _ss(args: argparse.Namespace) -> int:
 
 def _simulate(args: argparse.Namespace) -> int:
     params = _overridden(args)
-    if not np.isfinite(args.duration) or args.duration <= 0:
-        raise BadInput(f"--duration: must be a positive number of seconds, got {args.duration}")
     test = BENCH_SINE_TESTS[args.test]
     system = nonlinear_model(args.kind)
     started = time.perf_counter()

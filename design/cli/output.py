@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from swashlab.design.records import to_jsonable
-from swashlab.models.linear import StateSpaceData
+
+if TYPE_CHECKING:  # a type only: importing it would load CasADi before a refusal
+    from swashlab.models.linear import StateSpaceData
 
 __all__ = ["MISSING", "SIGNAL_FIELDS", "number", "print_json", "state_space_data", "table"]
 

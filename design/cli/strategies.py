@@ -3,17 +3,29 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from swashlab.design.analysis.evaluation import evaluate_strategies
 from swashlab.design.cli.common import add_param_arguments, plant_overrides
+from swashlab.design.cli.numbers import add_number
 from swashlab.design.cli.output import number, print_json, table
 from swashlab.design.loop.controller import ControllerParameters
 from swashlab.design.loop.strategies import strategies
-from swashlab.design.report.bode import bode_overlay
 from swashlab.models import thesis
 from swashlab.models.reads import check_overrides
 
-__all__ = ["register"]
+__all__ = ["DEFAULT_OUT", "plot_path", "register"]
+
+DEFAULT_OUT = "results/strategies"
+"""Where ``--plot`` writes without a file name: a results folder (git-ignored), as a study's
+``results/<name>``, never the current folder itself."""
+
+
+def plot_path(plot: str | None, out: str, kind: str) -> Path | None:
+    """The Bode overlay's file: ``plot`` when it names one, else ``<out>/strategies-<kind>.png``;
+    None without ``--plot``."""
+    if plot is None:
+        return None
+    return Path(plot) if plot else Path(out) / f"strategies-{kind}.png"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -27,11 +39,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="plant model: 2mass or 3mass (piston, swashplate, blades; the default)",
     )
     add_param_arguments(parser)
-    parser.add_argument(
+    add_number(
+        parser,
         "--servo-damping",
-        type=float,
+        "damping_ratio",
+        "damping ratio of the eq. 4.3 servo (7 as printed, 0.7 intended)",
         default=7.0,
-        help="damping ratio of the eq. 4.3 servo (7 as printed, 0.7 intended)",
     )
     parser.add_argument(
         "--feedback-actuator",
@@ -39,7 +52,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="servo",
         help="the actuator that feeds the SCA back: servo (eq. 4.3, the default) or ideal",
     )
-    parser.add_argument("--plot", metavar="PNG", help="write a Bode overlay here")
+    parser.add_argument(
+        "--plot",
+        metavar="PNG",
+        nargs="?",
+        const="",
+        help="write a Bode overlay: to PNG when given, else strategies-KIND.png in --out",
+    )
+    parser.add_argument(
+        "--out",
+        metavar="FOLDER",
+        default=DEFAULT_OUT,
+        help=f"folder of the Bode overlay when --plot names no file (default: {DEFAULT_OUT})",
+    )
     parser.set_defaults(run=_run)
 
 
@@ -49,6 +74,8 @@ def _run(args: argparse.Namespace) -> int:
     params = thesis(**overrides)
     controller = ControllerParameters.default(servo_damping_ratio=args.servo_damping)
     items = strategies(args.kind, params, controller, feedback_actuator=args.feedback_actuator)
+    from swashlab.design.analysis.evaluation import evaluate_strategies  # SciPy: when used
+
     results = evaluate_strategies(items)
     rows = []
     records = []
@@ -76,14 +103,18 @@ def _run(args: argparse.Namespace) -> int:
                 number(usage.peaks.get("x_fbact"), ".1f", 1e3) if usage else "",
             )
         )
-    if args.plot:
+    plot = plot_path(args.plot, args.out, args.kind)
+    if plot is not None:
+        plot.parent.mkdir(parents=True, exist_ok=True)
+        from swashlab.design.report.bode import bode_overlay
+
         curves = [
             (f"{s.sca}, f2/f1={s.f2_f1:g}", s.design.state_space()) for s, e in results if e.stable
         ]
         bode_overlay(
             curves,
             ["x_p", "x_R"],
-            args.plot,
+            str(plot),
             title=f"thesis strategies, {args.kind}, servo zeta = {args.servo_damping:g}",
         )
     if args.json:
@@ -92,7 +123,7 @@ def _run(args: argparse.Namespace) -> int:
                 "model": args.kind,
                 "servo_damping_ratio": args.servo_damping,
                 "strategies": records,
-                "plot": args.plot,
+                "plot": None if plot is None else str(plot),
             }
         )
         return 0
@@ -120,6 +151,6 @@ def _run(args: argparse.Namespace) -> int:
             rows,
         )
     )
-    if args.plot:
-        print(f"\nBode plot: {args.plot}")
+    if plot is not None:
+        print(f"\nBode plot: {plot}")
     return 0

@@ -1,4 +1,4 @@
-"""``swashlab study run|show|report``: declarative optimisation studies."""
+"""``swashlab study run|worker|show|report``: declarative optimisation studies."""
 
 from __future__ import annotations
 
@@ -8,9 +8,10 @@ import sys
 from pathlib import Path
 
 from swashlab.design.cli.output import print_json, table
+from swashlab.design.progress import SILENT, Lines
 from swashlab.design.study.schema import Study, load_study
 
-__all__ = ["register"]
+__all__ = ["PICKED_FROM_FRONT", "front_rule", "register", "violations_text"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,8 +29,27 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="the study's reduced budget (quick_trials, quick_starts)",
     )
-    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress lines on stderr (best so far, feasible count, IPOPT starts, ETA)",
+    )
+    run.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="search with N local processes on the study's storage (default 1)",
+    )
     run.set_defaults(run=_run)
+    worker = commands.add_parser(
+        "worker", help="one more search worker on a study's storage (any machine reaching it)"
+    )
+    worker.add_argument("file", help="study file (TOML)")
+    worker.add_argument("--quick", action="store_true", help="the study's reduced budget")
+    worker.add_argument(
+        "--slot", type=int, default=1, help="preferred worker slot (its sampler stream)"
+    )
+    worker.set_defaults(run=_worker)
     show = commands.add_parser("show", help="the best design, its metrics and status")
     show.add_argument("file", help="study file, or the study's results folder")
     show.add_argument("--json", action="store_true", help="the whole record as JSON")
@@ -51,47 +71,35 @@ def _study_or_results(target: str) -> tuple[Study | None, Path]:
 
 
 def _run(args: argparse.Namespace) -> int:
+    study = load_study(args.file)  # a bad file is refused before the heavy imports below
+    progress = SILENT if args.no_progress else Lines(sys.stderr)
+    progress.note(f"study {study.study.name}: {study.optimizer.method}; loading the solvers")
     from swashlab.design.study.run import run_study
 
-    study = load_study(args.file)
-    bar = None
-    if not args.no_progress:
-        from tqdm import tqdm
+    if args.workers != 1:
+        from swashlab.design.study.workers import run_workers
 
-        bar = tqdm(
-            total=study.optimizer.trial_budget(args.quick),
-            unit="trial",
-            desc=study.study.name,
-            file=sys.stderr,
-            leave=False,
-        )
-
-    def progress(done, total, optuna_study):
-        if bar is None:
-            return
-        bar.total = total
-        bar.n = done
-        if optuna_study is not None and len(optuna_study.directions) == 1:
-            feasible = [
-                t.values[0]
-                for t in optuna_study.get_trials(deepcopy=False)
-                if t.state.name == "COMPLETE"
-                and all(c <= 0 for c in t.user_attrs.get("constraints", [1]))
-            ]
-            if feasible:
-                best = (
-                    max(feasible)
-                    if optuna_study.directions[0].name == "MAXIMIZE"
-                    else min(feasible)
-                )
-                bar.set_postfix(best=f"{best:.4g}")
-        bar.refresh()
-
-    record = run_study(study, quick=args.quick, progress=progress)
-    if bar is not None:
-        bar.close()
+        record = run_workers(study, args.workers, quick=args.quick, progress=progress)
+    else:
+        accept = None
+        if study.acceptance is not None:
+            from swashlab.design.verify.nonlinear import accept_design as accept
+        record = run_study(study, quick=args.quick, progress=progress, accept=accept)
+    progress.note(f"study {study.study.name}: done in {record['seconds']:.1f} s")
     _print_summary(record)
     print(f"\nresult: {study.results_dir / 'result.json'}")
+    return 0
+
+
+def _worker(args: argparse.Namespace) -> int:
+    from swashlab.design.study.workers import run_worker
+
+    study = load_study(args.file)
+    done = run_worker(study, quick=args.quick, slot=args.slot)
+    print(
+        f"worker slot {done['slot']}: {done['trials_complete']} trials complete in the study,"
+        f" {done['trials_failed']} failed"
+    )
     return 0
 
 
@@ -108,6 +116,12 @@ def _print_summary(record: dict) -> None:
             f"optuna: {o['trials_complete']} trials complete, {o['trials_feasible']} feasible,"
             f" {o['seconds']:.1f} s"
         )
+    if "global_phase" in status:  # the quick budget's screen in place of the trials
+        g = status["global_phase"]
+        print(
+            f"global phase: {g['method']}, {g.get('samples', 0)} designs,"
+            f" {g.get('feasible', 0)} feasible, {g.get('seconds', 0.0):.1f} s"
+        )
     if "ipopt" in status:
         for s in status["ipopt"]["starts"]:
             print(
@@ -115,13 +129,18 @@ def _print_summary(record: dict) -> None:
                 f"{s['seconds']:.2f} s, bandwidth {s['bandwidth_hz']:.4g} Hz"
                 + (f" ({s['reason']})" if s["reason"] else "")
             )
+    front = status.get("optuna", {}).get("pareto")
+    if front:
+        _print_front(record, front)
     if best is None:
         print("no design evaluated")
         return
     print(f"\nbest design ({best['source']}; {'feasible' if best['feasible'] else 'INFEASIBLE'}):")
+    if front:
+        print(f"chosen by: {front_rule(record)}")
     print(table(["variable", "value"], list(best["variables"].items())))
     if best["objectives"]:
-        print(table(["objective", "value"], list(best["objectives"].items())))
+        print(table(["objective", "value"], _objective_rows(record)))
     if best["constraints"]:
         print(
             table(
@@ -163,6 +182,58 @@ def _print_summary(record: dict) -> None:
         )
 
 
+PICKED_FROM_FRONT = 8
+"""How many of the front's points the study re-evaluates exactly to name one design
+(``_pick_best``'s limit in :mod:`swashlab.design.study.run`)."""
+
+
+def front_rule(record: dict) -> str:
+    """The rule that names one design of a Pareto front, in words."""
+    objectives = record["study"].get("objectives", [])
+    first = f"{objectives[0]['metric']}({objectives[0]['output']})" if objectives else "?"
+    direction = "highest" if objectives and objectives[0]["direction"] == "maximize" else "lowest"
+    front = record["optimizer_status"]["optuna"]["pareto"]
+    feasible = [p for p in front if p["feasible"]] or front
+    looked = min(len(feasible), PICKED_FROM_FRONT)
+    return (
+        f"the {direction} {first} (the first objective) among the first {looked} of the front's"
+        f" {len(feasible)} {'feasible ' if feasible is not front else ''}points, re-evaluated"
+        " exactly, feasible first; every point of the front is a trade-off, none is worse"
+    )
+
+
+def _print_front(record: dict, front: list[dict]) -> None:
+    objectives = [f"{o['metric']}({o['output']})" for o in record["study"].get("objectives", [])]
+    names = list(front[0]["variables"]) if front else []
+    print(f"\nPareto front ({len(front)} points, search values; 'best design' below is one):")
+    rows = [
+        (i, *p["objectives"], *(p["variables"][n] for n in names), "yes" if p["feasible"] else "NO")
+        for i, p in enumerate(front, start=1)
+    ]
+    print(table(["#", *objectives, *names, "feasible"], rows))
+
+
+def _objective_rows(record: dict) -> list[tuple]:
+    """The best design's objectives; a robust record's as nominal, 1 cm and worst case."""
+    best, robust = record["best"], record.get("robust")
+    if not robust:
+        return list(best["objectives"].items())
+    design = robust["robust_design"]
+    rows = []
+    for label, value in best["objectives"].items():
+        key = next((k[len("nominal_") :] for k in design if k.startswith("nominal_")), None)
+        worst = design.get(f"worst_{key}") if key else None
+        usable = design.get(f"nominal_usable_{key}") if key else None
+        rows.append((f"{label}, nominal plant (small signal)", value))
+        if usable is not None:
+            rows.append((f"{label}, nominal plant, 1 cm sine within the usage limits", usable))
+        if worst is not None:
+            rows.append(
+                (f"{label}, worst case over {robust['samples']} samples (chosen on this)", worst)
+            )
+    return rows
+
+
 def _print_robust(robust: dict) -> None:
     key = next(
         k[len("worst_") :]
@@ -192,11 +263,28 @@ def _print_robust(robust: dict) -> None:
             rows,
         )
     )
+    for label in ("robust_design", "nominal_optimum"):
+        entry = robust.get(label) or {}
+        if entry.get("samples_violating_constraints"):
+            print(f"{label.replace('_', ' ')} violates: {violations_text(entry)}")
     if "worst_case_gain" in robust:
         print(
             f"worst-case gain {_fmt(robust['worst_case_gain'])} Hz; cost at nominal"
             f" {_fmt(robust['cost_at_nominal'])} Hz (1 cm bandwidth)"
         )
+
+
+def violations_text(entry: dict) -> str:
+    """Which constraint fails on how many samples, and on which samples (the first ten)."""
+    counts = entry.get("violations_by_constraint")
+    if counts is None:  # a record from before issue 14
+        return f"{entry['samples_violating_constraints']} samples (constraints not recorded)"
+    parts = [f"{label} on {n} sample{'s' * (n != 1)}" for label, n in counts.items()]
+    samples = entry.get("violating_samples", [])
+    listed = "; ".join(
+        f"sample {s['sample']}: {', '.join(s['constraints'])}" for s in samples[:10]
+    ) + ("; …" if len(samples) > 10 else "")
+    return f"{', '.join(parts)} ({listed})"
 
 
 def _fmt(value) -> str:

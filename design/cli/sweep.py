@@ -6,7 +6,9 @@ import argparse
 import os
 from pathlib import Path
 
+from swashlab.design.cli.numbers import add_number
 from swashlab.design.cli.output import print_json, table
+from swashlab.design.limits import RANGES
 from swashlab.models.errors import BadInput
 
 __all__ = ["register"]
@@ -50,6 +52,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "50-55 s with 2 threads, ~90 s with 1, measured here)",
     )
     parser.add_argument("--chunk", type=int, default=4096, help="samples per chunk (default 4096)")
+    parser.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="evaluate the chunks on a Dask cluster instead of threads: a running scheduler "
+        "(tcp://host:8786) or local:N (N worker processes started here); needs "
+        '"swashlab[dask]"',
+    )
     source = parser.add_mutually_exclusive_group()
     source.add_argument(
         "--study",
@@ -60,7 +69,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     source.add_argument(
         "--table", metavar="FILE", help="sweep a gain-table row (CSV, JSON or MAT; see --row)"
     )
-    parser.add_argument("--row", type=int, default=0, help="gain-table row for --table (0)")
+    add_number(parser, "--row", "row", "gain-table row for --table (0)", default=0, integer=True)
     parser.add_argument(
         "--set",
         metavar="NAME=VALUE",
@@ -78,9 +87,10 @@ def _overrides(items: list[str]) -> dict[str, float]:
         if not sep or not name.strip():
             raise BadInput(f"--set: expected NAME=VALUE, got {item!r}")
         try:
-            out[name.strip()] = float(text)
+            value = float(text)
         except ValueError:
             raise BadInput(f"--set {name.strip()}: not a number: {text!r}") from None
+        out[name.strip()] = RANGES["value"].check(f"--set {name.strip()}", value)
     return out
 
 
@@ -99,9 +109,20 @@ def _check_counts(args: argparse.Namespace) -> None:
             raise BadInput(f"--{name}: at most {most}, got {value}")
 
 
-def _run(args: argparse.Namespace) -> int:
-    from swashlab.design.robustness import sweep as sw
+def _precheck(path: str, design: dict | None) -> None:
+    """The file read and its tables validated before the sweep engine (CasADi, SciPy) is
+    imported, so that a bad file is refused in about a second (``load_sweep`` checks again)."""
+    from swashlab.design.records import read_toml
+    from swashlab.design.robustness.sweep.schema import SweepFile, issue_message
+    from swashlab.design.study.validation import validate_file
 
+    data, _ = read_toml(path, "sweep")
+    if design is not None and isinstance(data, dict):
+        data = {**data, "design": design}
+    validate_file(SweepFile, data, str(path), "sweep", issue_message)
+
+
+def _run(args: argparse.Namespace) -> int:
     _check_counts(args)
     design = None
     if args.study:
@@ -110,7 +131,11 @@ def _run(args: argparse.Namespace) -> int:
         design = {"table": args.table, "row": args.row}
     elif args.row:
         raise BadInput("--row: only with --table")
-    sweep = sw.load_sweep(args.file, design=design, overrides=_overrides(args.set))
+    overrides = _overrides(args.set)
+    _precheck(args.file, design)
+    from swashlab.design.robustness import sweep as sw
+
+    sweep = sw.load_sweep(args.file, design=design, overrides=overrides)
     if args.samples is not None:
         sweep = sweep.with_samples(args.samples)
     heatmap = sw.check_heatmap(sweep, args.heatmap) if args.heatmap else None
@@ -127,6 +152,7 @@ def _run(args: argparse.Namespace) -> int:
             engine=args.engine,
             chunk=args.chunk,
             threads=args.threads,
+            dask=args.dask,
         )
     if args.json:
         print_json(summary)

@@ -3,17 +3,21 @@
 from __future__ import annotations
 
 import argparse
-import math
+from typing import TYPE_CHECKING
 
-from swashlab.design.analysis.evaluation import Design
 from swashlab.design.cli.common import add_design_arguments, infer_structure, parse_design
+from swashlab.design.cli.numbers import add_number
 from swashlab.design.cli.output import print_json, table
+from swashlab.design.limits import stroke_range
 from swashlab.design.loop.controller import ControllerParameters
-from swashlab.design.verify import Verification, verify_design
-from swashlab.design.verify.sources import best_design, result_of
+from swashlab.design.loop.design import Design
 from swashlab.models import KINDS
 from swashlab.models.errors import BadInput
+from swashlab.models.parameter_files import file_overrides
 from swashlab.models.parameters import parse_assignments, thesis
+
+if TYPE_CHECKING:  # the rig and its sources load SciPy and more: imported when used
+    from swashlab.design.verify import Verification
 
 __all__ = ["format_verification", "register"]
 
@@ -32,22 +36,40 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--param", action="append", default=[], metavar="NAME=VALUE", help="override a parameter"
     )
     parser.add_argument(
-        "--amplitude", type=float, default=0.01, help="pilot amplitude [m] (default 0.01)"
+        "--params",
+        default=None,
+        metavar="FILE",
+        help="a parameter-set file (e.g. from `swashlab identify`); --param wins",
+    )
+    add_number(
+        parser,
+        "--amplitude",
+        stroke_range(thesis().piston_half_stroke, amplitude=True),
+        "pilot amplitude [m], within the stroke (default 0.01)",
+        default=0.01,
     )
     parser.add_argument("--json", action="store_true", help="machine-readable output")
     parser.set_defaults(run=_verify)
+
+
+def _overrides(args: argparse.Namespace, kind: str) -> dict[str, float]:
+    """``--params FILE`` values (those ``kind`` reads), then ``--param`` over them."""
+    from_file = file_overrides(args.params, kind=kind) if args.params else {}
+    return {**from_file, **parse_assignments(args.param)}
 
 
 def _design(args: argparse.Namespace) -> tuple[Design, str]:
     if args.source and args.design:
         raise BadInput("verify: give a study/result or --design, not both")
     if args.source:
+        from swashlab.design.verify.sources import best_design, result_of
+
         record, label = result_of(args.source)
         design = best_design(record, label)
-        if args.param:
+        if args.param or args.params:
             design = Design(
                 design.kind,
-                design.params.replace(**parse_assignments(args.param)),
+                design.params.replace(**_overrides(args, design.kind)),
                 design.structure,
                 design.controller,
             )
@@ -55,7 +77,7 @@ def _design(args: argparse.Namespace) -> tuple[Design, str]:
     if not args.design:
         raise BadInput("verify: give a study file, a result or --design")
     plant, controller = parse_design(args.design)
-    params = thesis(**{**parse_assignments(args.param), **plant})
+    params = thesis(**{**_overrides(args, args.kind), **plant})
     values = ControllerParameters.default().replace(**controller)
     return Design(args.kind, params, infer_structure(args, controller), values), "--design"
 
@@ -92,9 +114,12 @@ def format_verification(v: Verification) -> list[str]:
 
 
 def _verify(args: argparse.Namespace) -> int:
-    if not (math.isfinite(args.amplitude) and args.amplitude > 0):
-        raise BadInput(f"--amplitude: must be > 0 m, got {args.amplitude}")
     design, label = _design(args)
+    stroke_range(design.params.piston_half_stroke, amplitude=True).check(
+        "--amplitude", args.amplitude
+    )
+    from swashlab.design.verify import verify_design
+
     v = verify_design(design, amplitude_m=args.amplitude)
     if args.json:
         print_json({"design": label, **v.to_dict()})

@@ -52,6 +52,7 @@ from swashlab.design.loop.controller import (
     controller_parameter_info,
 )
 from swashlab.design.optimise.ipopt import BandwidthProblem, IpoptResult, solve_bandwidth
+from swashlab.design.progress import Progress, as_progress, events_only
 from swashlab.design.records import (
     from_jsonable,
     to_jsonable,
@@ -68,7 +69,12 @@ from swashlab.design.study.run import (
     provenance,
     screened_starts,
 )
-from swashlab.design.study.schema import Study, StudyError, read_toml
+from swashlab.design.study.schema import (
+    Study,
+    StudyError,
+    parameter_file_overrides,
+    read_toml,
+)
 from swashlab.design.study.validation import FieldIssue, bounded
 from swashlab.models.errors import BadInput, MissingFile
 from swashlab.models.parameters import PlantParameters, parameter_info, thesis
@@ -307,6 +313,11 @@ def load_schedule(path: str | Path) -> ScheduledStudy:
     """Read and validate a scheduled study file; every problem is one :class:`StudyError`."""
     label, file = str(path), Path(path)
     data, raw = read_toml(path, "study")
+    if isinstance(data.get("model"), dict) and isinstance(data["model"].get("parameters"), str):
+        data = parameter_file_overrides(data, file.parent)  # [model] parameters = "FILE"
+        schedule = data.get("schedule")
+        if isinstance(schedule, dict) and isinstance(schedule.get("variable"), str):
+            data["model"]["parameters"].pop(schedule["variable"], None)  # set per point
     scheduled = ScheduledStudy.from_dict(data, source=label, base_dir=file.parent)
     scheduled.study._file_hash = hashlib.sha256(raw).hexdigest()
     return scheduled
@@ -580,7 +591,7 @@ def run_schedule(
     file: str | Path | ScheduledStudy,
     *,
     quick: bool = False,
-    progress: Callable[[int, int, dict], None] | None = None,
+    progress: Progress | Callable[[int, int, dict], None] | None = None,
     write: bool = True,
 ) -> dict:
     """Optimise the study at every operating point; write and return the gain-table record.
@@ -590,7 +601,11 @@ def run_schedule(
     IPOPT's warm-start mode (a small initial barrier keeps the active set), and from the
     screened starts too when that warm start fails or ends infeasible. Each row is the best end
     point: feasible first, then the bandwidth (ties: nearest the previous design).
+    ``progress`` (:mod:`swashlab.design.progress`, or ``f(done, total, row)`` after each point)
+    hears each point and its IPOPT starts.
     """
+    progress = as_progress(progress)
+    events = events_only(progress)
     scheduled = file if isinstance(file, ScheduledStudy) else load_schedule(file)
     study, schedule = scheduled.study, scheduled.schedule
     started = time.perf_counter()
@@ -613,9 +628,14 @@ def run_schedule(
     rows, status = resumed_rows(partial, plan) if write else ([], [])
     resumed = len(rows)
     previous = [rows[-1][v["column"]] for v in table["variables"]] if rows else None
+    progress.phase("gain table", len(schedule.values), "points")
+    if resumed:
+        events.note(f"gain table: resumed after {resumed} points")
     for i, value in enumerate(schedule.values):
         if i < resumed:
             continue
+        events.note(f"point {i + 1}/{len(schedule.values)}: {schedule.variable} = {value:.6g}")
+        solve["progress"] = events
         ctx = StudyContext(scheduled.point(value))
         problem = ipopt_problem(ctx)
         kind = "screened" if previous is None else "warm"
@@ -636,8 +656,11 @@ def run_schedule(
         previous = list(point.values)
         if write:
             write_json_atomic(partial, {**plan, "rows": rows, "status": status})
-        if progress is not None:
-            progress(i + 1, len(schedule.values), row)
+        events.note(
+            f"point {i + 1}/{len(schedule.values)}: {schedule.variable} = {value:.6g}: "
+            f"{row['status']}, {'feasible' if row['feasible'] else 'INFEASIBLE'}"
+        )
+        progress.step(i + 1, row)
     origin = provenance(study, quick)
     origin.update(
         {

@@ -17,8 +17,8 @@ Inside the loop (it does change stability):
 
 Every addition has its parameters with unit, default bounds and start value. The frequency
 responses are written with real arithmetic (CasADi has no complex numbers) so that IPOPT gets
-exact derivatives. They have no time-domain form yet (no Padé delay): the time-domain fit
-(:mod:`.time_domain`) takes plant parameters only.
+exact derivatives. Their time-domain forms (the delay as a [2/2] Padé approximant) are in
+:mod:`.time_domain`.
 """
 
 from __future__ import annotations

@@ -17,7 +17,13 @@ import casadi as ca
 import numpy as np
 
 from swashlab.design.identify.additions import ADDITIONS
-from swashlab.design.identify.run import Candidate, Identification, LogIdentification
+from swashlab.design.identify.run import (
+    Candidate,
+    Identification,
+    LogCandidate,
+    LogIdentification,
+)
+from swashlab.design.identify.time_domain import PADE_ORDER
 from swashlab.design.records import write_json_atomic, write_text_atomic
 from swashlab.models.parameter_files import (
     ParameterEntry,
@@ -119,6 +125,7 @@ def record_data(outcome: Identification) -> dict[str, Any]:
         "candidates": [_candidate_data(c) for c in outcome.candidates],
         "next_tests": [
             {
+                "kind": t.kind,
                 "frequency_hz": t.frequency_hz,
                 "amplitude_m": t.amplitude_m,
                 "log_det_gain": t.log_det_gain,
@@ -147,21 +154,48 @@ def write_outputs(outcome: Identification, folder: Path) -> dict[str, Path]:
     return paths
 
 
+def _log_candidate_data(c: LogCandidate) -> dict[str, Any]:
+    f = c.fit
+    return {
+        "structure": c.label,
+        "in_loop": any(ADDITIONS[a].in_loop for a in c.additions),
+        "values": f.values,
+        "intervals_95": {k: list(v) for k, v in f.intervals.items()},
+        "rss_weighted": f.rss,
+        "n": f.n,
+        "k": f.k,
+        "aic": f.aic,
+        "bic": f.bic,
+        "jacobian_condition": f.condition,
+        "ipopt_status": f.status,
+        "start_statuses": list(f.start_statuses),
+        "starts_at_best": f.starts_at_best,
+        "validation_rms_m": c.validation_rms_m,
+        "validation_rss_weighted": c.validation_rss,
+    }
+
+
 def write_log_outputs(outcome: LogIdentification, folder: Path) -> dict[str, Path]:
     """The datasheet, record and a short report of a time-domain fit."""
     fit, log = outcome.fit, outcome.log
     source = f"identified from {Path(log.path).name} (sha256 {log.sha256})"
     units = {f.name: f.unit for f in outcome.problem.free}
-    entries = {
-        name: ParameterEntry(value, units[name], source, fit.intervals[name])
-        for name, value in fit.values.items()
-    }
+    plant_names = set(PlantParameters.names())
+    entries: dict[str, ParameterEntry] = {}
+    additions: dict[str, ParameterEntry] = {}
+    for name, value in fit.values.items():
+        entry = ParameterEntry(value, units[name], source, fit.intervals[name])
+        (entries if name in plant_names else additions)[name] = entry
+    label = "+".join(outcome.problem.additions) or "none"
+    in_loop = any(ADDITIONS[a].in_loop for a in outcome.problem.additions)
     meta = {
         "source": source,
         "identification": f"{outcome.spec_path.name} (sha256 {outcome.spec_sha256})",
-        "model": f"{outcome.problem.kind} {outcome.problem.hydraulics}, time domain",
+        "model": f"{outcome.problem.kind} {outcome.problem.hydraulics}, time domain, "
+        f"additions: {label}",
+        "in_loop_addition": str(in_loop).lower(),
     }
-    params = outcome.base.replace(**fit.values)
+    params = outcome.base.replace(**{k: v for k, v in fit.values.items() if k in plant_names})
     record = {
         "kind": "swashlab identification (time domain)",
         "name": outcome.spec.identify.name,
@@ -189,10 +223,25 @@ def write_log_outputs(outcome: LogIdentification, folder: Path) -> dict[str, Pat
         "ipopt_iterations": fit.iterations,
         "rms_error_default_m": outcome.default_rms_m,
         "rms_error_identified_m": outcome.identified_rms_m,
+        "selected": label,
+        "selection_rule": outcome.spec.identify.selection,
+        "validation_log": None if outcome.validation_log is None else outcome.validation_log.path,
+        "validation_log_sha256": (
+            None if outcome.validation_log is None else outcome.validation_log.sha256
+        ),
+        "pade_order": PADE_ORDER,
+        "candidates": [_log_candidate_data(c) for c in outcome.candidates],
     }
     rows = "\n".join(
         f"| {n} | {v:.6g} | {units[n]} | [{fit.intervals[n][0]:.6g}, {fit.intervals[n][1]:.6g}] |"
         for n, v in fit.values.items()
+    )
+    cand = "\n".join(
+        f"| {c.label}{' (selected)' if i == outcome.selected else ''} | {c.fit.k} | "
+        f"{c.fit.aic:.1f} | {c.fit.bic:.1f} | "
+        f"{'—' if c.validation_rms_m is None else f'{1e6 * c.validation_rms_m:.2f}'} | "
+        f"{', '.join(c.fit.start_statuses)} |"
+        for i, c in enumerate(outcome.candidates)
     )
     report = (
         f"# Identification `{outcome.spec.identify.name}` (time domain)\n\n"
@@ -200,6 +249,10 @@ def write_log_outputs(outcome: LogIdentification, folder: Path) -> dict[str, Pat
         f"IPOPT: {fit.status} in {fit.iterations} iterations. RMS x_p error: default "
         f"{1e6 * outcome.default_rms_m:.1f} µm, identified {1e6 * outcome.identified_rms_m:.1f} µm."
         f"\n\n| parameter | value | unit | 95 % interval |\n| --- | --- | --- | --- |\n{rows}\n"
+        f"\nCandidates (delay as a [{PADE_ORDER}/{PADE_ORDER}] Padé approximant; selection "
+        f"by {outcome.spec.identify.selection}):\n\n"
+        "| structure | k | AIC | BIC | validation RMS [µm] | IPOPT status per start |\n"
+        f"| --- | --- | --- | --- | --- | --- |\n{cand}\n"
     )
     folder.mkdir(parents=True, exist_ok=True)
     paths = {
@@ -207,7 +260,9 @@ def write_log_outputs(outcome: LogIdentification, folder: Path) -> dict[str, Pat
         "record": folder / "record.json",
         "report": folder / "report.md",
     }
-    write_parameter_file(paths["parameters"], render_parameter_file(params, entries, {}, meta))
+    write_parameter_file(
+        paths["parameters"], render_parameter_file(params, entries, additions, meta)
+    )
     write_json_atomic(paths["record"], record)
     write_text_atomic(paths["report"], report)
     return paths

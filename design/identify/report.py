@@ -143,13 +143,15 @@ def report_text(outcome: Identification, figure_name: str) -> str:
         rows = [
             [
                 str(i + 1),
-                f"{t.frequency_hz:.3f}",
+                t.kind,
+                "—" if t.kind == "step" else f"{t.frequency_hz:.3f}",
                 f"±{100 * t.amplitude_m:.1f} cm",
                 "; ".join(f"{k} [{lo:.4g}, {hi:.4g}]" for k, (lo, hi) in t.intervals.items()),
             ]
             for i, t in enumerate(outcome.proposals)
         ]
-        lines += _table(["#", "f [Hz]", "amplitude", "predicted 95 % intervals after it"], rows)
+        header = ["#", "test", "f [Hz]", "amplitude", "predicted 95 % intervals after it"]
+        lines += _table(header, rows)
     return "\n".join(lines) + "\n"
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from swashlab.design.identify.additions import ADDITIONS
 from swashlab.design.identify.data import BodeData, TimeLog, read_bode, read_time_log
-from swashlab.design.identify.design_of_experiments import ProposedTest, next_tests
+from swashlab.design.identify.design_of_experiments import ProposedTest, StepTest, next_tests
 from swashlab.design.identify.fit import BodeProblem, FitResult, pack
 from swashlab.design.identify.response import FreeParameter, Structure, plant_free
 from swashlab.design.identify.spec import IdentifySpec, load_identify
@@ -24,7 +24,14 @@ from swashlab.models.errors import BadInput, FileError
 from swashlab.models.parameter_files import read_parameter_file
 from swashlab.models.parameters import PlantParameters, thesis
 
-__all__ = ["Candidate", "Identification", "LogIdentification", "identify", "prepare"]
+__all__ = [
+    "Candidate",
+    "Identification",
+    "LogCandidate",
+    "LogIdentification",
+    "identify",
+    "prepare",
+]
 
 
 @dataclass(frozen=True)
@@ -113,6 +120,8 @@ def prepare(
         base = read_parameter_file(_resolve(folder, spec.model.parameters)).parameters
     if spec.data.log is not None:
         read_time_log(_resolve(folder, spec.data.log))
+        if spec.data.validation is not None:
+            read_time_log(_resolve(folder, spec.data.validation))
         return spec, Path(path).resolve(), sha, base, None, None
     if spec.model.hydraulics != "linear":
         raise FileError(
@@ -136,7 +145,7 @@ def identify(path: str | Path, *, next_count: int = 0) -> Identification | LogId
     spec, spec_path, sha, base, fit_data, validation = prepare(path)
     if fit_data is None:
         if next_count:
-            raise BadInput("--next-tests: proposes sine tests from Bode fits, not from a time log")
+            raise BadInput("--next-tests: proposes tests from Bode fits, not from a time log")
         return identify_log(spec, spec_path, sha, base)
     candidates: list[Candidate] = []
     data = _data_vector(spec, fit_data)
@@ -179,6 +188,9 @@ def identify(path: str | Path, *, next_count: int = 0) -> Identification | LogId
             spec.data.sigma_amplitude_db,
             spec.data.sigma_phase_deg,
             nt.grid,
+            StepTest(nt.step_duration_s, nt.step_rate_hz, spec.data.sigma_position_m)
+            if nt.steps
+            else None,
         )
     return outcome
 
@@ -208,9 +220,25 @@ def _select(rule: str, candidates: list[Candidate]) -> int:
     return int(np.argmin([c.fit.aic for c in candidates]))
 
 
+@dataclass(frozen=True)
+class LogCandidate:
+    """One structure fitted to a log, with its x_p error on the validation log (if any)."""
+
+    additions: tuple[str, ...]
+    problem: TimeProblem
+    fit: TimeFit
+    validation_rms_m: float | None
+    validation_rss: float | None  # weighted by σ_position
+
+    @property
+    def label(self) -> str:
+        return "+".join(self.additions) or "none"
+
+
 @dataclass
 class LogIdentification:
-    """A time-domain fit of one log (multiple shooting on the file's model)."""
+    """A time-domain fit of one log (multiple shooting on the file's model): every candidate
+    structure, the selected one's problem and fit, the x_p errors of default and identified."""
 
     spec: IdentifySpec
     spec_path: Path
@@ -222,6 +250,9 @@ class LogIdentification:
     samples_used: int
     default_rms_m: float
     identified_rms_m: float
+    candidates: list[LogCandidate] = field(default_factory=list)
+    selected: int = 0
+    validation_log: TimeLog | None = None
 
     @property
     def results_dir(self) -> Path:
@@ -229,37 +260,86 @@ class LogIdentification:
         return (self.spec_path.parent / (info.results or f"results/{info.name}")).resolve()
 
 
-def identify_log(
-    spec: IdentifySpec, spec_path: Path, sha: str, base: PlantParameters
-) -> LogIdentification:
-    """Fit the file's free plant parameters to its time log (uniform sampling, from rest)."""
-    log = read_time_log(_resolve(spec_path.parent, spec.data.log))
+def _uniform(log: TimeLog) -> float:
+    """The log's sampling step [s]; a non-uniform one is refused naming the row."""
     step = np.diff(log.t_s)
     dt = float(np.median(step))
     if np.abs(step - dt).max() > 1e-6 * dt:
         k = int(np.argmax(np.abs(step - dt))) + 2
         raise FileError(log.path, f"t (row {k})", f"sampling must be uniform (step {dt:g} s)")
+    return dt
+
+
+def _log_signals(spec: IdentifySpec, log: TimeLog, used: int):
+    f_ext = log.extra.get("F_ext", np.full(log.t_s.size, spec.data.static_load_n))
+    return log.x_i_m[:used], f_ext[:used], log.x_p_m[:used]
+
+
+def identify_log(
+    spec: IdentifySpec, spec_path: Path, sha: str, base: PlantParameters
+) -> LogIdentification:
+    """Fit every candidate structure of the file to its time log (uniform sampling, from
+    rest), ``starts`` starts each; select by the validation log's error (or AIC/BIC)."""
+    log = read_time_log(_resolve(spec_path.parent, spec.data.log))
+    dt = _uniform(log)
     m = min(spec.data.interval, log.t_s.size - 1)
     used = 1 + m * ((log.t_s.size - 1) // m)
-    free = tuple(plant_free(f.name, f.low, f.high, f.initial, f.uses_log, base) for f in spec.free)
-    problem = TimeProblem(spec.model.kind, spec.model.hydraulics, base, free, dt, used, m)
-    x_i, x_p = log.x_i_m[:used], log.x_p_m[:used]
-    f_ext = log.extra.get("F_ext", np.full(log.t_s.size, spec.data.static_load_n))[:used]
-    fit = problem.fit(x_i, f_ext, x_p, spec.data.sigma_position_m)
-    if fit.status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-        raise FileError(str(spec_path), "data.log", f"the fit did not converge ({fit.status})")
-    theta0 = np.array([f.to_theta(getattr(base, f.name)) for f in free])
-    default = problem.simulate(theta0, x_i, f_ext) - x_p
-    ident = problem.simulate(fit.theta, x_i, f_ext) - x_p
+    validation = None
+    if spec.data.validation is not None:
+        validation = read_time_log(_resolve(spec_path.parent, spec.data.validation))
+        if abs(_uniform(validation) - dt) > 1e-6 * dt:
+            raise FileError(validation.path, "t", f"the validation log must be sampled at {dt:g} s")
+    x_i, f_ext, x_p = _log_signals(spec, log, used)
+    sigma = spec.data.sigma_position_m
+    candidates: list[LogCandidate] = []
+    for additions in spec.candidate_additions():
+        free = _free_parameters(spec, additions, base)
+        problem = TimeProblem(
+            spec.model.kind, spec.model.hydraulics, base, free, dt, used, m, additions=additions
+        )
+        fit = problem.fit(
+            x_i, f_ext, x_p, sigma, starts=spec.identify.starts, seed=spec.identify.seed
+        )
+        if fit.status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+            raise FileError(
+                str(spec_path),
+                "data.log",
+                f"the fit of {additions or 'none'} did not converge ({fit.status})",
+            )
+        val_rms = val_rss = None
+        if validation is not None:
+            n_val = 1 + m * ((validation.t_s.size - 1) // m)
+            other = problem.with_samples(n_val)
+            vx_i, vf_ext, vx_p = _log_signals(spec, validation, n_val)
+            error = other.simulate(fit.theta, vx_i, vf_ext) - vx_p
+            val_rms = float(np.sqrt(np.mean(error**2)))
+            val_rss = float(np.sum((error / sigma) ** 2))
+        candidates.append(LogCandidate(additions, problem, fit, val_rms, val_rss))
+    rule = spec.identify.selection
+    if rule == "validation" and validation is not None:
+        selected = int(np.argmin([c.validation_rss for c in candidates]))
+    elif rule == "bic":
+        selected = int(np.argmin([c.fit.bic for c in candidates]))
+    else:
+        selected = int(np.argmin([c.fit.aic for c in candidates]))
+    best = candidates[selected]
+    plain = TimeProblem(
+        spec.model.kind, spec.model.hydraulics, base, (), dt, used, m, compiled=False
+    )
+    default = plain.simulate(np.zeros(0), x_i, f_ext) - x_p
+    ident = best.problem.simulate(best.fit.theta, x_i, f_ext) - x_p
     return LogIdentification(
         spec,
         spec_path,
         sha,
         base,
         log,
-        problem,
-        fit,
+        best.problem,
+        best.fit,
         used,
         float(np.sqrt(np.mean(default**2))),
         float(np.sqrt(np.mean(ident**2))),
+        candidates,
+        selected,
+        validation,
     )

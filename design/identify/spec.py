@@ -58,7 +58,8 @@ class Model(_Table):
 
 
 class Data(_Table):
-    """``[data]``: Bode files (fitted, validation) or a time log, and the noise levels."""
+    """``[data]``: Bode files (fitted, validation) or a time log (and a validation log, also in
+    ``validation``), and the noise levels."""
 
     fit: str | None = None
     validation: str | None = None
@@ -130,6 +131,9 @@ class NextTests(_Table):
     frequency_range_hz: tuple[float, float] = (0.1, 7.0)
     amplitude_m: float = Field(default=0.01, gt=0, le=0.04)
     grid: int = Field(default=60, ge=2, le=2000)
+    steps: bool = True
+    step_duration_s: float = Field(default=1.0, gt=0, le=60)
+    step_rate_hz: float = Field(default=1000.0, ge=10, le=20000)
 
     @field_validator("frequency_range_hz")
     @classmethod
@@ -155,14 +159,6 @@ class IdentifySpec(_Table):
         for i, name in enumerate(names):
             if names.index(name) != i:
                 raise _Issue(("free", i, "name"), f"{name} is free twice")
-        if self.data.log is not None:
-            if any(self.candidate_additions()):
-                raise _Issue(
-                    ("additions", "candidates"), "the time-domain fit takes no additions yet"
-                )
-            for i, f in enumerate(self.free):
-                if f.name not in _PLANT:
-                    raise _Issue(("free", i, "name"), "the time-domain fit takes plant parameters")
         used = {a for c in self.candidate_additions() for a in c}
         for i, f in enumerate(self.free):
             owner = _ADDITION_PARAMETERS.get(f.name)

@@ -28,6 +28,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from swashlab.design.progress import SILENT, Progress, as_progress
+
 if TYPE_CHECKING:
     from swashlab.design.optimise.ipopt import BandwidthProblem
 
@@ -170,17 +172,22 @@ class Budget:
     batch_size: int = 64
     starts: int = 0
     max_iter: int = 200
+    quick: bool = False
+    """The quick budget (``--quick``): a back end may choose a cheaper global phase for it
+    (``optuna+ipopt`` on a nominal problem screens instead of running its trials)."""
 
 
 @dataclass(frozen=True)
 class Store:
     """Where a resumable back end keeps its work: an Optuna storage, the study's name in it,
-    the plan fingerprint that must match to resume, and how the record names the storage."""
+    the plan fingerprint that must match to resume, how the record names the storage, and the
+    worker's :class:`~swashlab.design.optimise.storage.Lease` (None: no stale-trial handling)."""
 
     storage: Any
     study_name: str
     plan: Mapping[str, str] | None = None
     where: str = ""
+    lease: Any = None
 
 
 class Outcome(enum.StrEnum):
@@ -213,9 +220,6 @@ class OptimiserResult:
     record: dict[str, Any] = field(default_factory=dict)
 
 
-Progress = Callable[[int, int, Any], None]
-
-
 @dataclass(frozen=True)
 class Run:
     """One call of a back end: what :meth:`Optimiser.run` was given."""
@@ -224,8 +228,9 @@ class Run:
     budget: Budget
     seed: int
     store: Store | None = None
-    progress: Progress | None = None
-    """Called as ``progress(done, total, state)`` after each batch; raising stops the run."""
+    progress: Progress = SILENT
+    """Where the back end reports its phases, steps and events (:mod:`swashlab.design.progress`);
+    raising from it stops the run."""
 
 
 class Optimiser(ABC):
@@ -239,10 +244,13 @@ class Optimiser(ABC):
         *,
         seed: int,
         store: Store | None = None,
-        progress: Progress | None = None,
+        progress: Progress | Callable[[int, int, Any], None] | None = None,
     ) -> OptimiserResult:
-        """Optimise ``problem`` within ``budget``; the module docstring lists the promises."""
-        return self.solve(Run(problem, budget, seed, store, progress))
+        """Optimise ``problem`` within ``budget``; the module docstring lists the promises.
+
+        ``progress`` is a :class:`~swashlab.design.progress.Progress` or the older callback
+        ``f(done, total, state)``, called after each batch (None: silent)."""
+        return self.solve(Run(problem, budget, seed, store, as_progress(progress)))
 
     @abstractmethod
     def solve(self, run: Run) -> OptimiserResult:

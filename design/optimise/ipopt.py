@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -44,7 +44,13 @@ from swashlab.design.optimise.base import (
     Run,
     best_feasible,
 )
-from swashlab.design.optimise.search import screen
+from swashlab.design.optimise.frequency_nlp import (
+    ConstraintCallback,
+    SampleConstraints,
+    usage_scales,
+)
+from swashlab.design.optimise.screening import sobol_screen
+from swashlab.design.progress import SILENT, Progress
 from swashlab.models import PlantParameters
 from swashlab.models.units import M3_PER_S_TO_L_PER_MIN
 
@@ -176,6 +182,46 @@ def _sample_constraints(sym: SymbolicDesign, problem: BandwidthProblem, w_b, w_u
     return g, lbg, ubg
 
 
+class _Iterations(ca.Callback):
+    """IPOPT's iteration callback: ``listener(iteration, t)`` with t the current crossing
+    variable (worst bandwidth / F_REF), when a listener is set; it only reads the iterate."""
+
+    def __init__(self, nx: int, ng: int) -> None:
+        ca.Callback.__init__(self)
+        self.nx, self.ng = nx, ng
+        self.count = 0
+        self.listener: Callable[[int, float], None] | None = None
+        self.construct("iterations", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int):
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.count += 1
+        if self.listener is not None:
+            self.listener(self.count, -float(arg[ca.nlpsol_out().index("f")]))
+        return [0]
+
+
 class _Formulation:
     """The NLP in x = [u (design in [0, 1]), t (worst bandwidth / F_REF), w_s per sample].
 
@@ -191,42 +237,60 @@ class _Formulation:
         max_iter: int = 200,
         warm_start: bool = False,
         usage_at: str = "guaranteed",
+        progress: Progress = SILENT,
     ) -> None:
         started = time.perf_counter()
         self.problem = problem
         samples = list(samples) if samples else [problem.params]
-        self.syms = [
-            SymbolicDesign(
-                problem.kind, problem.structure, problem.variables, p, problem.controller
-            )
-            for p in samples
-        ]
-        self.sym = self.syms[0]
+        # the design's parameter sets (values only: the constraints are numpy, see below)
+        self.sym = SymbolicDesign(
+            problem.kind, problem.structure, problem.variables, problem.params, problem.controller
+        )
         lo, hi = np.asarray(problem.low, float), np.asarray(problem.high, float)
         self.lo, self.hi = lo, hi
-        u = ca.MX.sym("u", len(problem.variables))
-        t = ca.MX.sym("t")
-        n = len(self.syms)
-        w = ca.MX.sym("w", n) if n > 1 else None
-        z = lo + u * (hi - lo)
-        g, lbg, ubg = [], [], []
-        for i, sym in enumerate(self.syms):
-            crossing = t if w is None else w[i]
-            w_sym, t_sym = ca.MX.sym("w_s"), ca.MX.sym("t")
-            usage_w = t_sym if usage_at == "guaranteed" else w_sym
-            gi, lo_i, hi_i = _sample_constraints(
-                sym, problem, 2 * np.pi * F_REF_HZ * w_sym, 2 * np.pi * F_REF_HZ * usage_w
-            )
-            g_fun = ca.Function(f"g{i}", [sym.z, w_sym, t_sym], [ca.vertcat(*gi)])
-            g.append(g_fun(z, crossing, t))
+        n_z, n = len(problem.variables), len(samples)
+        scales = usage_scales(problem)
+        # one compiled matrix function per (model, structure, variables), shared by every
+        # start, sample and exchange round; the levels and their Jacobian are batched solves
+        self.parts = [SampleConstraints(problem, p, scales, PEAK_BACKOFF_DB) for p in samples]
+        lbg, ubg = [], []
+        for part in self.parts:
+            lo_i, hi_i = part.bounds(PASSBAND_FRACTIONS)
             lbg += lo_i
             ubg += hi_i
-            if w is not None:
-                g.append(w[i] - t)
+            if n > 1:
                 lbg.append(0.0)
                 ubg.append(math.inf)
-        x = ca.vertcat(u, t) if w is None else ca.vertcat(u, t, w)
-        nlp = {"x": x, "f": -t, "g": ca.vertcat(*g)}
+        n_x = n_z + 1 + (n if n > 1 else 0)
+        w_scale = 2 * np.pi * F_REF_HZ
+        span = hi - lo
+
+        def constraints(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            z = lo + x[:n_z] * span
+            values, rows = [], []
+            for i, part in enumerate(self.parts):
+                c = n_z if n == 1 else n_z + 1 + i  # this sample's crossing variable
+                usage = n_z if usage_at == "guaranteed" else c
+                g, dz, dwb, dwu = part.evaluate(
+                    z, w_scale * x[c], w_scale * x[usage], PASSBAND_FRACTIONS
+                )
+                jac = np.zeros((g.size, n_x))
+                jac[:, :n_z] = dz * span
+                jac[:, c] += dwb * w_scale
+                jac[:, usage] += dwu * w_scale
+                values.append(g)
+                rows.append(jac)
+                if n > 1:  # w_s >= t
+                    values.append(np.array([x[c] - x[n_z]]))
+                    extra = np.zeros((1, n_x))
+                    extra[0, c], extra[0, n_z] = 1.0, -1.0
+                    rows.append(extra)
+            return np.concatenate(values), np.vstack(rows)
+
+        self.constraints = ConstraintCallback("bandwidth_g", constraints, n_x, len(lbg))
+        x = ca.MX.sym("x", n_x)
+        nlp = {"x": x, "f": -x[n_z], "g": self.constraints(x)}
+        self.iterations = _Iterations(x.size1(), nlp["g"].size1())
         opts = {
             "ipopt.print_level": 0,
             "print_time": False,
@@ -235,6 +299,7 @@ class _Formulation:
             "ipopt.acceptable_tol": 1e-6,
             "ipopt.hessian_approximation": "limited-memory",
             "ipopt.max_iter": int(max_iter),
+            "iteration_callback": self.iterations,
         }
         if warm_start:  # start near a solution: a small barrier keeps the active set
             opts.update(
@@ -246,6 +311,10 @@ class _Formulation:
                 }
             )
         self.n_samples = n
+        progress.note(
+            f"ipopt: {nlp['g'].size1()} constraints built in {time.perf_counter() - started:.1f} s;"
+            " creating the solver"
+        )
         self.solver = ca.nlpsol("bandwidth", "ipopt", nlp, opts)
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         self.build_seconds = time.perf_counter() - started
@@ -258,6 +327,7 @@ class _Formulation:
         n_w = 1 + len(extra)
         lbx = np.r_[np.zeros(len(u0)), np.full(n_w, 0.01)]
         ubx = np.r_[np.ones(len(u0)), np.full(n_w, 40.0)]
+        self.iterations.count = 0
         sol = self.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
         stats = self.solver.stats()
         x = np.array(sol["x"]).ravel()
@@ -273,20 +343,33 @@ def solve_bandwidth(
     seed: int = 0,
     max_iter: int = 200,
     warm_start: bool = False,
+    progress: Progress = SILENT,
 ) -> IpoptResult:
     """Multi-start IPOPT: the given starts (design values) plus ``n_random`` Sobol points.
 
     ``warm_start=True`` tells IPOPT the starts are near a solution (small initial barrier),
     which is what re-solving after a small change (a gain table's next point) needs.
+    ``progress`` hears start i of n, each iteration's crossing, and each start's outcome.
     """
-    form = _Formulation(problem, max_iter=max_iter, warm_start=warm_start)
+    form = _Formulation(problem, max_iter=max_iter, warm_start=warm_start, progress=progress)
     lo, hi = form.lo, form.hi
     points = [np.clip((np.asarray(s, float) - lo) / (hi - lo), 0, 1) for s in starts]
     if n_random:
         sobol = qmc.Sobol(len(lo), scramble=True, seed=seed)
         points += list(sobol.random(2 ** math.ceil(math.log2(n_random)))[:n_random])
     results = []
-    for u0 in points:
+    progress.phase("ipopt", len(points), "starts")
+    for number, u0 in enumerate(points, start=1):
+
+        def iteration(k: int, t: float, number: int = number) -> None:
+            progress.step(
+                number - 1,
+                start=f"{number} of {len(points)}",
+                iteration=k,
+                bandwidth=f"{t * F_REF_HZ:.4g} Hz",
+            )
+
+        form.iterations.listener = iteration
         z0 = lo + u0 * (hi - lo)
         design0 = problem.design(z0, form.sym)
         exact0 = evaluate(design0)
@@ -304,6 +387,7 @@ def solve_bandwidth(
                     "the start is unstable; skipped",
                 )
             )
+            progress.note(f"ipopt start {number} of {len(points)}: unstable, skipped")
             continue
         t0 = exact0.channels[problem.output].bandwidth_hz / F_REF_HZ
         started = time.perf_counter()
@@ -327,6 +411,11 @@ def solve_bandwidth(
         success = solved and not reason
         if not solved and not reason:
             reason = f"IPOPT: {status}"
+        progress.note(
+            f"ipopt start {number} of {len(points)}: {status}, "
+            f"{int(stats.get('iter_count', 0))} iterations, {seconds:.1f} s, "
+            f"bandwidth {bw:.4g} Hz" + (f" ({reason})" if reason else "")
+        )
         results.append(
             IpoptStart(
                 tuple(z0),
@@ -365,14 +454,20 @@ def solve_multi_model(
     *,
     max_iter: int = 200,
     usage_at: str = "guaranteed",
+    on_iteration: Callable[[int, float], None] | None = None,
+    progress: Progress = SILENT,
 ) -> MultiModelResult:
     """Maximise the worst-case bandwidth over ``samples`` (epigraph form), from ``start``.
 
     Every constraint of ``problem`` holds for every sample (the usage limits at the guaranteed
     bandwidth, or at each sample's own with ``usage_at="each_sample"``); the caller re-checks
     the result on the full sample set (the exchange loop of :mod:`swashlab.design.optimise.robust`).
+    ``on_iteration(iteration, worst_bandwidth_hz)`` is called after every IPOPT iteration;
+    ``progress`` hears the problem's construction.
     """
-    form = _Formulation(problem, samples, max_iter=max_iter, usage_at=usage_at)
+    form = _Formulation(problem, samples, max_iter=max_iter, usage_at=usage_at, progress=progress)
+    if on_iteration is not None:
+        form.iterations.listener = lambda k, t: on_iteration(k, t * F_REF_HZ)
     lo, hi = form.lo, form.hi
     u0 = np.clip((np.asarray(start, float) - lo) / (hi - lo), 0.0, 1.0)
     started = time.perf_counter()
@@ -417,21 +512,35 @@ class IpoptMultiStart(Optimiser):
             raise ValueError("ipopt needs the problem's smooth form")
         started = time.perf_counter()
         given = [list(s) for s in problem.starts[: (budget.starts + 1) // 2]]
-        given += screen(problem, budget.starts - len(given), seed)
+        screened = budget.starts - len(given)
+        if screened > 0:
+            run.progress.note(f"ipopt: screening Sobol points for {screened} more starts")
+        screen_record = None
+        if screened > 0:
+            found = sobol_screen(problem, seed)
+            given += found.best(screened)
+            sign = 1.0 if problem.objectives[0].direction == "maximize" else -1.0
+            screen_record = found.record(sign)
         result = solve_bandwidth(
-            problem.smooth, starts=given, n_random=0, seed=seed, max_iter=budget.max_iter
+            problem.smooth,
+            starts=given,
+            n_random=0,
+            seed=seed,
+            max_iter=budget.max_iter,
+            progress=run.progress,
         )
         record = {
             "method": "ipopt",
             "build_seconds": result.build_seconds,
             "starts": [start_record(problem.names, s) for s in result.starts],
         }
+        if screen_record is not None:
+            record["screen"] = screen_record
         ok = sorted(
             (s for s in result.starts if s.evaluation is not None and s.evaluation.stable),
             key=lambda s: -s.bandwidth_hz if math.isfinite(s.bandwidth_hz) else math.inf,
         )
-        if run.progress:
-            run.progress(len(result.starts), len(result.starts), None)
+        run.progress.step(len(result.starts))
         designs = tuple(tuple(s.design) for s in ok)
         solved = result.best
         if solved is not None:

@@ -34,6 +34,7 @@ from swashlab.design.analysis.batch import BatchEvaluator
 from swashlab.design.optimise import base
 from swashlab.design.optimise.base import ConstraintSpec, ObjectiveSpec
 from swashlab.design.optimise.ipopt import IPOPT_SOLVED, BandwidthProblem, solve_multi_model
+from swashlab.design.progress import SILENT, Progress
 from swashlab.models import PlantParameters
 
 __all__ = [
@@ -193,8 +194,12 @@ def exchange_ipopt(
     objective_key: str,
     *,
     max_iter: int = 200,
+    progress: Progress = SILENT,
 ) -> dict:
-    """Multi-model IPOPT on a growing active set of samples until the full set holds."""
+    """Multi-model IPOPT on a growing active set of samples until the full set holds.
+
+    ``progress`` hears each round (its active samples), each IPOPT iteration's worst crossing,
+    and each round's check on the full set: its worst sample and the constraints violated."""
 
     def plant(i: int) -> PlantParameters:
         return problem.params.replace(**dict(zip(names, robust.samples[i], strict=True)))
@@ -205,8 +210,23 @@ def exchange_ipopt(
     order = np.argsort(np.nan_to_num(bandwidth, nan=-np.inf))
     active = sorted({0, *order[: ACTIVE_START - 1].tolist()})
     rounds = []
-    for _ in range(EXCHANGE_ROUNDS):
+    total = robust.samples.shape[0]
+    progress.phase("robust exchange")
+    for number in range(1, EXCHANGE_ROUNDS + 1):
         guesses = np.nan_to_num(bandwidth[active], nan=1.0)
+        progress.note(
+            f"exchange round {number} of at most {EXCHANGE_ROUNDS}: IPOPT on {len(active)} of"
+            f" {total} samples"
+        )
+
+        def iteration(k: int, worst_hz: float, number: int = number) -> None:
+            progress.step(
+                number - 1,
+                round=f"{number} of at most {EXCHANGE_ROUNDS}",
+                iteration=k,
+                worst=f"{worst_hz:.4g} Hz",
+            )
+
         result = solve_multi_model(
             problem,
             [plant(i) for i in active],
@@ -214,14 +234,20 @@ def exchange_ipopt(
             guesses,
             max_iter=max_iter,
             usage_at=robust.usage_at,
+            on_iteration=iteration,
+            progress=progress,
         )
         candidate = np.array(result.design)
         full = robust.per_sample(candidate[None, :])
         stable = full["stable"][0]
         violation = np.where(stable, 0.0, 1e3)
+        violated: dict[str, int] = {} if stable.all() else {"stable": int((~stable).sum())}
         for c in constraints:
             v = c.violation(full[c.key][0])
             violation = np.maximum(violation, np.where(stable, v, 1e3))
+            broken = int((stable & (v > 1e-6)).sum())
+            if broken:
+                violated[c.key] = broken
         bandwidth = full[objective_key][0]
         worst = float(np.nanmin(np.where(stable, bandwidth, np.nan))) if stable.any() else math.nan
         rounds.append(
@@ -234,6 +260,14 @@ def exchange_ipopt(
                 "checked_worst_bandwidth_hz": worst,
                 "violated_samples": int((violation > 1e-6).sum()),
             }
+        )
+        finite = np.where(stable & np.isfinite(bandwidth), bandwidth, np.inf)
+        worst_at = int(np.argmin(finite)) if np.isfinite(finite).any() else -1
+        listed = ", ".join(f"{key} on {n}" for key, n in violated.items()) or "none"
+        progress.note(
+            f"exchange round {number}: {result.status}, {result.iterations} iterations,"
+            f" {result.seconds:.1f} s; on all {total} samples worst {worst:.4g} Hz at sample"
+            f" {worst_at}; violated: {listed}"
         )
         design = candidate
         new = [int(i) for i in np.argsort(-violation) if violation[i] > 1e-6 and i not in active]
@@ -279,6 +313,7 @@ class RobustExchange(base.Optimiser):
             problem.constraints,
             key,
             max_iter=run.budget.max_iter,
+            progress=run.progress,
         )
         chosen = start
         polished = exchange["design"]

@@ -31,11 +31,15 @@ def bode_overlay(
     f_min_hz: float = 0.1,
     f_max_hz: float = 100.0,
     title: str = "",
+    styles: Sequence[dict] | None = None,
 ) -> Path:
     """Bode plots (|G|/|G(0)| in dB, phase re the DC sign) of x_i -> each output, overlaid.
 
-    One column per output; written atomically (temporary file, then rename).
+    One column per output; written atomically (temporary file, then rename). ``styles`` (one
+    mapping of matplotlib line properties per curve) sets colours and widths, e.g. one colour
+    per design family and the best design's line emphasised.
     """
+    styles = list(styles) if styles is not None else [{} for _ in curves]
     plt = _pyplot()
     f = np.logspace(np.log10(f_min_hz), np.log10(f_max_hz), 600)
     fig, axes = plt.subplots(
@@ -43,12 +47,12 @@ def bode_overlay(
     )
     for col, output in enumerate(outputs):
         mag_ax, ph_ax = axes[0, col], axes[1, col]
-        for label, ss in curves:
+        for (label, ss), style in zip(curves, styles, strict=True):
             a, b, c, d = ss.channel(output, "x_i")
             g = np.ravel(metrics.frequency_response(a, b, c, d, f))
             dc = metrics.dc_gain(a, b, c, d)
-            mag_ax.semilogx(f, 20 * np.log10(np.abs(g) / abs(dc)), label=label)
-            ph_ax.semilogx(f, metrics.phase_deg(a, b, c, d, frequency_hz=f), label=label)
+            mag_ax.semilogx(f, 20 * np.log10(np.abs(g) / abs(dc)), label=label, **style)
+            ph_ax.semilogx(f, metrics.phase_deg(a, b, c, d, frequency_hz=f), label=label, **style)
         mag_ax.axhline(-3.0, color="0.5", lw=0.8, ls="--")
         mag_ax.set_title(f"x_i → {output}")
         mag_ax.set_ylabel("|G| / |G(0)| [dB]")

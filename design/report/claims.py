@@ -20,7 +20,7 @@ from swashlab.design.report.reading import (
     strategy_label,
 )
 
-__all__ = ["THESIS_CLAIMS", "claims_section", "thesis_claims"]
+__all__ = ["THESIS_CLAIMS", "claims_section", "dominance", "thesis_claims"]
 
 
 THESIS_CLAIMS = {
@@ -123,7 +123,7 @@ def thesis_claims(rows: Sequence[dict]) -> dict[str, Any]:
     }
 
 
-def _dominance(record: dict) -> dict[str, Any] | None:
+def dominance(record: dict) -> dict[str, Any] | None:
     """How many thesis strategies the record's best design dominates (``dominated_by_best``)."""
     rows = record.get("thesis_strategies") or []
     compared = [r for r in rows if "dominated_by_best" in r]
@@ -254,14 +254,14 @@ def claims_section(doc: Doc, records: Sequence[dict], reference: dict) -> dict[s
         + ("; ".join(unstable) + "." if unstable else "Every strategy is stable.")
     )
     doc.ul(items)
-    dominance = [d for d in (_dominance(r) for r in records) if d is not None]
-    if not dominance:
+    found = [d for d in (dominance(r) for r in records) if d is not None]
+    if not found:
         doc.p(
             "No optimised design was compared with the strategies (`dominated_by_best` is "
             "recorded only for optimised studies), so dominance is not reported."
         )
     texts = []
-    for d in dominance:
+    for d in found:
         within = d["dominates_all_within_limits"]
         texts.append(
             f"**Best design of {d['record']}** ({d['output']} bandwidth "
@@ -280,4 +280,4 @@ def claims_section(doc: Doc, records: Sequence[dict], reference: dict) -> dict[s
             )
         )
     doc.ul(texts)
-    return {"claims": c, "dominance": dominance}
+    return {"claims": c, "dominance": found}

@@ -6,14 +6,14 @@ records shown; the history and Pareto figures write nothing when there is nothin
 
 from __future__ import annotations
 
-import contextlib
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from swashlab.design.analysis.evaluation import Design
 from swashlab.design.optimise.search import UNSTABLE_PENALTY
+from swashlab.design.records import save_figure_atomic
 from swashlab.design.report.bode import bode_overlay
 from swashlab.design.report.designs import Entry
 from swashlab.design.report.reading import (
@@ -26,7 +26,16 @@ from swashlab.design.report.reading import (
 )
 from swashlab.models.plants import position_outputs
 
-__all__ = ["bode_figure", "history_figure", "pareto_figure"]
+__all__ = [
+    "BEST_WIDTH",
+    "RECORD_COLOURS",
+    "STRATEGY_COLOURS",
+    "bode_figure",
+    "family_colours",
+    "history_figure",
+    "pareto_caveats",
+    "pareto_figure",
+]
 
 
 def _pyplot() -> Any:
@@ -39,24 +48,48 @@ def _pyplot() -> Any:
     return plt
 
 
-@contextlib.contextmanager
-def _many_colours() -> Iterator[None]:
-    """A 20-colour cycle, so a dozen overlaid curves stay distinguishable."""
-    import matplotlib
-    from cycler import cycler
-
-    plt = _pyplot()
-    colours = [
-        plt.get_cmap("tab20")(i)
-        for i in (0, 6, 2, 4, 8, 10, 12, 14, 16, 18, 1, 7, 3, 5, 9, 11, 13, 15, 17, 19)
-    ]
-    with matplotlib.rc_context({"axes.prop_cycle": cycler(color=colours)}):
-        yield
+RECORD_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2")
+"""One colour per record (its best design, its trials and front, its history) in every figure,
+in the order the report lists the records."""
+STRATEGY_COLOURS = {"none": "#000000", "P": "#7f7f7f", "PI": "#17becf", "PID": "#bcbd22"}
+"""One colour per thesis-strategy family (the SCA); the f2/f1 ratio is the line style."""
+STRATEGY_DASHES = ("-", "--", "-.", ":")
+BEST_WIDTH = 2.8
+"""The line width of the first record's best design (the answer); others' best 1.8, the
+strategies 0.9."""
 
 
-def bode_figure(entries: Sequence[Entry], path: Path) -> list[str]:
-    """x_i -> x_p and x_R of the stable designs; returns the labels plotted."""
+def family_colours(records: Sequence[dict]) -> dict[str, str]:
+    """Record name -> its colour (:data:`RECORD_COLOURS`, cycled)."""
+    names = list(dict.fromkeys(record_name(r) for r in records))
+    return {n: RECORD_COLOURS[i % len(RECORD_COLOURS)] for i, n in enumerate(names)}
+
+
+def _entry_style(entry: Entry, colours: dict[str, str], first: str, ratios: list[float]) -> dict:
+    if entry.kind == "best":
+        wide = entry.record == first
+        return {
+            "color": colours.get(entry.record, "C0"),
+            "lw": BEST_WIDTH if wide else 1.8,
+            "zorder": 5 if wide else 4,
+        }
+    sca = entry.strategy.sca if entry.strategy is not None else "none"
+    ratio = entry.strategy.f2_f1 if entry.strategy is not None else 0.0
+    dash = STRATEGY_DASHES[ratios.index(ratio) % len(STRATEGY_DASHES)] if ratio in ratios else "-"
+    return {"color": STRATEGY_COLOURS.get(sca, "0.5"), "lw": 0.9, "ls": dash, "alpha": 0.85}
+
+
+def bode_figure(
+    entries: Sequence[Entry], path: Path, colours: dict[str, str] | None = None
+) -> list[str]:
+    """x_i -> x_p and x_R of the stable designs; returns the labels plotted. Each record's best
+    design has its record's colour (the first record's drawn widest, on top); the thesis
+    strategies one colour per SCA and one line style per f2/f1."""
+    colours = colours or {}
+    first = next((e.record for e in entries if e.kind == "best"), "")
+    ratios = sorted({e.strategy.f2_f1 for e in entries if e.strategy is not None})
     curves: list[tuple[str, Any]] = []
+    styles: list[dict] = []
     seen: dict[Design, int] = {}
     for e in entries:
         if e.design is None or not e.metrics.get("stable"):
@@ -68,18 +101,27 @@ def bode_figure(entries: Sequence[Entry], path: Path) -> list[str]:
             continue
         seen[e.design] = len(curves)
         curves.append((label, e.design.state_space()))
+        styles.append(_entry_style(e, colours, first, ratios))
     outputs = (
         position_outputs(entries[0].design.kind)
         if entries and entries[0].design is not None
         else OUTPUTS
     )
-    with _many_colours():
-        bode_overlay(curves, outputs, path, title="Closed loop x_i → output (stable designs)")
+    bode_overlay(
+        curves,
+        outputs,
+        path,
+        title="Closed loop x_i → output (stable designs; the best design widest)",
+        styles=styles,
+    )
     return [label for label, _ in curves]
 
 
-def history_figure(records: Sequence[dict], path: Path) -> list[str]:
+def history_figure(
+    records: Sequence[dict], path: Path, colours: dict[str, str] | None = None
+) -> list[str]:
     """Best feasible objective vs trial (single-objective Optuna); [] and no file if none."""
+    colours = colours or family_colours(records)
     series: dict[str, list[tuple[str, list[int], list[float], float | None]]] = {}
     for r in records:
         optuna = (r.get("optimizer_status") or {}).get("optuna") or {}
@@ -102,7 +144,7 @@ def history_figure(records: Sequence[dict], path: Path) -> list[str]:
     try:
         for ax, (label, items) in zip(axes[:, 0], series.items(), strict=True):
             for k, (name, x, y, final) in enumerate(items):
-                colour = f"C{k % 10}"
+                colour = colours.get(name, f"C{k % 10}")
                 ax.step(x, y, where="post", color=colour, label=f"{name}: best feasible trial")
                 if final is not None:
                     ax.axhline(
@@ -131,33 +173,102 @@ def _objective_value(entry: Entry, metric: str, output: str) -> float | None:
     return None if isinstance(value, bool) else value
 
 
-def pareto_figure(
-    records: Sequence[dict], strategy_entries: Sequence[Entry], path: Path
-) -> tuple[list[str], list[str]]:
-    """All trials and Pareto fronts of the multi-objective records on one pair of axes.
+def _dominates(a: Sequence[float], b: Sequence[float], signs: Sequence[float]) -> bool:
+    """Whether point ``a`` is no worse than ``b`` in every objective and better in one."""
+    ge = all(s * x >= s * y for x, y, s in zip(a, b, signs, strict=True))
+    return ge and any(s * x > s * y for x, y, s in zip(a, b, signs, strict=True))
 
-    Returns (records plotted, records left out because their first two objectives differ).
+
+def pareto_caveats(records: Sequence[dict], fronts: dict[str, list], signs: list[float]) -> list:
+    """What the reader must know before trusting the fronts: a quick budget; one record's front
+    dominating every point of another's."""
+    out = []
+    for r in records:
+        name = record_name(r)
+        if name in fronts and (r.get("provenance") or {}).get("quick"):
+            trials = ((r.get("optimizer_status") or {}).get("optuna") or {}).get("trials_complete")
+            out.append(
+                f"{name} ran at its quick budget ({trials} trials): its front is a first look,"
+                " not converged"
+            )
+    for a, front_a in fronts.items():
+        for b, front_b in fronts.items():
+            if a != b and front_a and front_b:
+                if all(any(_dominates(p, q, signs) for p in front_a) for q in front_b):
+                    out.append(f"every point of {b}'s front is dominated by {a}'s")
+    return out
+
+
+def _label_column(ax: Any, points: list[tuple[str, float, float]]) -> None:
+    """Labels of ``points`` (text, x, y) in a column right of the axes, ordered as the points'
+    heights, each joined to its point by a thin line: they cannot overlap one another."""
+    if not points:
+        return
+    ordered = sorted(points, key=lambda p: p[2], reverse=True)
+    step = 1.0 / max(len(ordered), 1)
+    for i, (text, x, y) in enumerate(ordered):
+        ax.annotate(
+            text,
+            (x, y),
+            xytext=(1.03, 1.0 - (i + 0.5) * step),
+            textcoords="axes fraction",
+            fontsize=7,
+            va="center",
+            arrowprops={"arrowstyle": "-", "lw": 0.5, "color": "0.55", "shrinkB": 3},
+            annotation_clip=False,
+        )
+
+
+def pareto_figure(
+    records: Sequence[dict],
+    strategy_entries: Sequence[Entry],
+    path: Path,
+    colours: dict[str, str] | None = None,
+) -> tuple[list[str], list[str], list[str]]:
+    """All trials and Pareto fronts of the multi-objective records on one pair of axes: the
+    trials light, the front's points as markers (not joined: they are separate designs)
+    coloured by the third objective when there is one, the thesis strategies labelled in a
+    column beside the axes.
+
+    Returns (records plotted, records left out because their first two objectives differ,
+    caveats for the text and the figure).
     """
     multi = [
         r for r in records if "pareto" in ((r.get("optimizer_status") or {}).get("optuna") or {})
     ]
     if not multi:
-        return [], []
-    axes_objectives = record_study(multi[0]).get("objectives", [])[:2]
+        return [], [], []
+    all_objectives = record_study(multi[0]).get("objectives", [])
+    axes_objectives = all_objectives[:2]
     if len(axes_objectives) < 2:
-        return [], []
+        return [], [], []
+    third = all_objectives[2] if len(all_objectives) > 2 else None
+    colours = colours or family_colours(records)
     keys = [(o["metric"], o["output"]) for o in axes_objectives]
     directions = [o["direction"] for o in axes_objectives]
-    plotted, skipped = [], []
+    signs = [1.0 if d == "maximize" else -1.0 for d in directions]
+    plotted, skipped, fronts = [], [], {}
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8.5, 6.0))
+    fig, ax = plt.subplots(figsize=(11.0, 6.5))
+    fig.subplots_adjust(left=0.08, right=0.70, top=0.88, bottom=0.1)
+    shapes = ("o", "s", "D", "^", "v", "P")
+    mappable = None
     try:
+        if third is not None:
+            values = [
+                num(p["objectives"][2])
+                for r in multi
+                for p in r["optimizer_status"]["optuna"].get("pareto", [])
+                if len(p["objectives"]) > 2 and num(p["objectives"][2]) is not None
+            ]
+            norm = plt.Normalize(min(values, default=0.0), max(values, default=1.0))
         for k, r in enumerate(multi):
             objectives = record_study(r).get("objectives", [])[:2]
             if [(o["metric"], o["output"]) for o in objectives] != keys:
                 skipped.append(record_name(r))
                 continue
-            colour, name = f"C{k % 10}", record_name(r)
+            name = record_name(r)
+            colour = colours.get(name, f"C{k % 10}")
             optuna = r["optimizer_status"]["optuna"]
             worst = [0.0 if d == "maximize" else UNSTABLE_PENALTY for d in directions]
             shown: dict[bool, list[tuple[float, float]]] = {True: [], False: []}
@@ -176,32 +287,62 @@ def pareto_figure(
                     ax.scatter(
                         [p[0] for p in pts],
                         [p[1] for p in pts],
-                        s=12,
+                        s=10,
                         marker=marker,
                         color=colour,
-                        alpha=0.25,
-                        linewidths=0.8,
+                        alpha=0.18,
+                        linewidths=0.7,
                         label=f"{name}: {'feasible' if feasible else 'infeasible'} "
                         f"trials ({len(pts)})",
                     )
-            front = sorted(
-                (num(p["objectives"][0]), num(p["objectives"][1])) for p in optuna.get("pareto", [])
-            )
-            front = [p for p in front if None not in p]
+            front = [
+                [num(v) for v in p["objectives"]]
+                for p in optuna.get("pareto", [])
+                if None not in (num(p["objectives"][0]), num(p["objectives"][1]))
+            ]
+            fronts[name] = [f[:2] for f in front]
             if front:
-                ax.plot(
-                    [p[0] for p in front],
-                    [p[1] for p in front],
-                    "-o",
-                    color=colour,
-                    ms=4,
-                    lw=1.6,
-                    label=f"{name}: Pareto front ({len(front)})",
-                )
+                marker = shapes[k % len(shapes)]
+                if third is not None and all(len(f) > 2 and f[2] is not None for f in front):
+                    mappable = ax.scatter(
+                        [f[0] for f in front],
+                        [f[1] for f in front],
+                        c=[f[2] for f in front],
+                        cmap="viridis",
+                        norm=norm,
+                        s=46,
+                        marker=marker,
+                        edgecolors=colour,
+                        linewidths=1.4,
+                        zorder=4,
+                        label=f"{name}: Pareto front ({len(front)}), colour = third objective",
+                    )
+                else:
+                    ax.scatter(
+                        [f[0] for f in front],
+                        [f[1] for f in front],
+                        s=40,
+                        marker=marker,
+                        color=colour,
+                        edgecolors="k",
+                        linewidths=0.6,
+                        zorder=4,
+                        label=f"{name}: Pareto front ({len(front)})",
+                    )
             if dropped:
                 ax.plot([], [], " ", label=f"{name}: {dropped} unstable trials not shown")
             plotted.append(name)
+        if mappable is not None:
+            unit = metric_unit(third["metric"])
+            # below the axes: the right-hand side holds the strategies' labels
+            bar = fig.colorbar(mappable, ax=ax, orientation="horizontal", pad=0.12, fraction=0.05)
+            bar.set_label(
+                f"{third['metric']}({third['output']})"
+                + (f" [{unit}]" if unit else "")
+                + f", {third['direction']}"
+            )
         markers = {"none": "s", "P": "^", "PI": "D", "PID": "v"}
+        labels: list[tuple[str, float, float]] = []
         for sca, marker in markers.items():
             pts = []
             for e in strategy_entries:
@@ -218,24 +359,29 @@ def pareto_figure(
                 marker=marker,
                 s=46,
                 facecolors="none",
-                edgecolors="k",
-                linewidths=1.1,
+                edgecolors=STRATEGY_COLOURS.get(sca, "k"),
+                linewidths=1.2,
+                zorder=5,
                 label=f"thesis strategies, SCA {sca}",
             )
             for e, (x, y) in pts:
                 ratio = (
                     "uncontrolled" if e.kind == "uncontrolled" else f"f2/f1={e.strategy.f2_f1:g}"
                 )
-                ax.annotate(ratio, (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
+                labels.append((f"SCA {sca}, {ratio}", x, y))
         for i, (metric, output) in enumerate(keys):
             unit = metric_unit(metric)
             text = f"{metric}({output})" + (f" [{unit}]" if unit else "") + f", {directions[i]}"
             (ax.set_xlabel if i == 0 else ax.set_ylabel)(text)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc="best")
-        ax.set_title("Objectives of all trials, the Pareto fronts and the thesis strategies")
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
+        _label_column(ax, labels)
+        caveats = pareto_caveats(multi, fronts, signs)
+        title = "Objectives of all trials, the Pareto fronts and the thesis strategies"
+        if caveats:
+            title += "\nCaveat: " + "; ".join(caveats)
+        ax.set_title(title, fontsize=9 if caveats else 11)
+        save_figure_atomic(fig, path, dpi=110)
     finally:
         plt.close(fig)
-    return plotted, skipped
+    return plotted, skipped, caveats

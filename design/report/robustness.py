@@ -78,6 +78,20 @@ def robust_section(doc: Doc, records: Sequence[dict]) -> None:
             + " 'Nominal, 1 cm within the limits' is the highest frequency up to the nominal"
             " bandwidth at which the 1 cm sine stays within them."
         )
+        for label, entry in (
+            ("The robust design", info["robust_design"]),
+            ("The nominal optimum", info.get("nominal_optimum")),
+        ):
+            if entry and entry.get("violations_by_constraint"):
+                parts = [
+                    f"{name} on {n} sample{'s' * (n != 1)}"
+                    for name, n in entry["violations_by_constraint"].items()
+                ]
+                samples = entry.get("violating_samples", [])
+                listed = "; ".join(
+                    f"{s['sample']}: {', '.join(s['constraints'])}" for s in samples[:20]
+                ) + ("; …" if len(samples) > 20 else "")
+                doc.p(f"{label} violates {', '.join(parts)} (sample: constraints — {listed}).")
         if info.get("nominal_optimum"):
             doc.p(f"Verdict: {_robust_verdict(info, key)}.")
 

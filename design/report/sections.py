@@ -9,6 +9,7 @@ from collections.abc import Sequence
 
 from swashlab.design.loop.controller import DESIGN_ALIASES, controller_parameter_info
 from swashlab.design.optimise.registry import OPTIMISERS
+from swashlab.design.report.claims import dominance
 from swashlab.design.report.document import Doc
 from swashlab.design.report.reading import (
     KIND_TEXT,
@@ -23,7 +24,32 @@ from swashlab.design.report.reading import (
 )
 from swashlab.models.parameters import parameter_info
 
-__all__ = ["best_section", "model_section", "optimizer_section", "provenance_section"]
+__all__ = [
+    "AT_BOUND_FRACTION",
+    "at_bound",
+    "best_section",
+    "model_section",
+    "optimizer_section",
+    "provenance_section",
+]
+
+AT_BOUND_FRACTION = 0.01
+"""A variable is flagged "at bound" within this fraction of its range (of the log range for a
+log-scaled variable): K_ls 0.593 on 0.01 … 0.6 (log) is 0.3 % of the range from its top."""
+
+
+def at_bound(value: float | None, low: float, high: float, log: bool = False) -> str:
+    """``"at lower bound"``, ``"at upper bound"`` or ``""`` (see :data:`AT_BOUND_FRACTION`)."""
+    if value is None or not high > low:
+        return ""
+    if log and low > 0 and value > 0:
+        value, low, high = math.log(value), math.log(low), math.log(high)
+    tolerance = AT_BOUND_FRACTION * (high - low)
+    if value - low <= tolerance:
+        return "at lower bound"
+    if high - value <= tolerance:
+        return "at upper bound"
+    return ""
 
 
 def _method(record: dict) -> str:
@@ -220,8 +246,52 @@ def _same_design(a: dict | None, b: dict | None) -> bool:
     )
 
 
+def _answer(record: dict, best: dict) -> str:
+    """The answer in one paragraph: the objective(s), feasibility, the thesis verdict."""
+    parts = []
+    robust = (record.get("robust") or {}).get("robust_design")
+    for label, value in (best.get("objectives") or {}).items():
+        unit = metric_unit(metric_of(label)) if num(value) is not None else ""
+        text = f"{label} {fmt(value, metric_format(metric_of(label)))} {unit}".rstrip()
+        if robust:
+            key = next((k[len("nominal_") :] for k in robust if k.startswith("nominal_")), "")
+            text = (
+                f"{label} worst case {fmt(robust.get('worst_' + key))} {unit} over "
+                f"{record['robust']['samples']} plant samples (the design was chosen on this); "
+                f"{fmt(value)} {unit} at the nominal plant (small signal), "
+                f"{fmt(robust.get('nominal_usable_' + key))} {unit} for a 1 cm sine there"
+            )
+        parts.append(text)
+    verdict = "feasible" if best.get("feasible") else "INFEASIBLE"
+    answer = f"**{'; '.join(parts) or 'the design as given'}** — {verdict}"
+    failed = [c["constraint"] for c in best.get("constraints") or [] if not c.get("satisfied")]
+    answer += f" (fails: {', '.join(failed)})." if failed else " (every constraint holds)."
+    d = dominance(record)
+    if d is None and record.get("thesis_strategies"):
+        answer += (
+            " The thesis strategies are listed with the key metrics; dominance is judged only"
+            " for a searched design."
+        )
+    elif d is None:
+        answer += " Not compared with the thesis strategies (none in this record)."
+    else:
+        answer += (
+            f" Against the thesis strategies ({d['output']}: bandwidth no lower and peak no"
+            f" higher): it dominates {d['dominated']} of {d['stable_rows']} stable strategies"
+            + (f" ({d['unstable_rows']} unstable)" if d["unstable_rows"] else "")
+            + (
+                f"; not dominated: {'; '.join(d['not_dominated'])}."
+                if d["not_dominated"]
+                else " — all of them."
+            )
+        )
+    return answer
+
+
 def best_section(doc: Doc, records: Sequence[dict]) -> None:
-    """Each record's best design: variables, objectives and constraints with their limits."""
+    """The answer, first in the report: each record's best design, its objective and its
+    constraints each against its limit, its verdict against the thesis strategies, and its
+    variables with those at a bound flagged."""
     doc.h(2, "Best design")
     units = _parameter_units()
     for r in records:
@@ -230,15 +300,15 @@ def best_section(doc: Doc, records: Sequence[dict]) -> None:
         if not best:
             doc.p("No design was reported (nothing to re-evaluate).")
             continue
-        verdict = "**feasible**" if best.get("feasible") else "**infeasible**"
+        doc.p(_answer(r, best))
         doc.p(
-            f"Source: {best.get('source', '?')}; {verdict} (re-evaluated exactly, every "
-            "constraint checked)."
+            f"Source: {best.get('source', '?')}; re-evaluated exactly, every constraint checked."
+            " The evidence (provenance, model, optimiser) follows this section."
         )
         s = record_study(r)
         declared = {DESIGN_ALIASES.get(v["name"], v["name"]): v for v in s.get("variables", [])}
         if best.get("variables"):
-            rows = []
+            rows, flagged = [], []
             for name, value in best["variables"].items():
                 v = declared.get(name, {})
                 written = v.get("name", name)
@@ -251,12 +321,32 @@ def best_section(doc: Doc, records: Sequence[dict]) -> None:
                     if v
                     else "–"
                 )
-                rows.append([label, fmt(value, ".5g"), units.get(name, "") or "–", bounds])
-            doc.table(["variable", "value", "unit", "bounds"], rows)
+                flag = at_bound(num(value), v["low"], v["high"], bool(v.get("log"))) if v else ""
+                if flag:
+                    flagged.append(f"{label} {fmt(value, '.4g')} ({flag})")
+                rows.append(
+                    [
+                        label,
+                        fmt(value, ".5g"),
+                        units.get(name, "") or "–",
+                        bounds,
+                        flag,
+                    ]
+                )
+            doc.table(["variable", "value", "unit", "bounds", "at bound"], rows)
+            doc.p(
+                (
+                    f"**At a bound:** {', '.join(flagged)}: the optimum wants more room there."
+                    if flagged
+                    else "No variable is at a bound."
+                )
+                + f" (Within {AT_BOUND_FRACTION:.0%} of the range; of the log range for a log"
+                " variable.)"
+            )
         else:
             doc.p("No design variables.")
         objectives = {f"{o['metric']}({o['output']})": o for o in s.get("objectives", [])}
-        if best.get("objectives"):
+        if best.get("objectives") and not r.get("robust"):  # a robust one's: in the answer
             doc.table(
                 ["objective", "direction", "value", "unit"],
                 [

@@ -13,14 +13,19 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
+from pathlib import Path
 
 from swashlab.design.report.document import Doc
 from swashlab.design.report.reading import fmt, record_name
 from swashlab.design.study.run import design_from_dict
 from swashlab.design.verify import Verification, verify_design
+from swashlab.design.verify.plots import plot_verification
 from swashlab.models.errors import SwashlabError
+from swashlab.models.rig import RigParameters
 
-__all__ = ["verification_section"]
+__all__ = ["FIGURE", "verification_section"]
+
+FIGURE = "verification.png"
 
 _CACHE: dict[str, Verification] = {}
 """Verifications of this process by design (a report written twice verifies once)."""
@@ -45,8 +50,13 @@ def _difference(name: str, nonlinear: float | None, linear: float | None) -> str
     return f"{nonlinear / linear - 1:+.1%}"
 
 
-def verification_section(doc: Doc, records: Sequence[dict]) -> dict | None:
-    """Write the section for the first record's best design; its summary (None: no design)."""
+def verification_section(
+    doc: Doc, records: Sequence[dict], folder: Path | None = None
+) -> dict | None:
+    """Write the section for the first record's best design; its summary (None: no design).
+
+    With ``folder``, the figure ``verification.png`` (large-signal gains beside the
+    small-signal Bode magnitude; the collective sine's supply pressure) is written there."""
     record = records[0]
     doc.h(2, "Nonlinear verification")
     best = record.get("best") or {}
@@ -89,6 +99,16 @@ def verification_section(doc: Doc, records: Sequence[dict]) -> dict | None:
             )
     if diffs:
         doc.table(["check", "metric", "linear", "nonlinear", "difference"], diffs)
+    if folder is not None and v.responses:
+        plot_verification(v, design_from_dict(design_data), RigParameters.thesis(), folder / FIGURE)
+        doc.image(
+            FIGURE,
+            "Left: the rotor output's gain on the rig (markers, the fundamental of each sine "
+            f"test at ±{amplitude * 1e3:g} mm) beside the linear model's |G|/|G(0)|; dotted: "
+            "−3 dB and the linear bandwidth. Right: the collective sine (all three FCAs) at the "
+            "bandwidth: supply pressure against the pump's regulation end, flow demand against "
+            "the pump's 59.2 L/min.",
+        )
     summary = {"design": record_name(record), **v.to_dict()}
     summary.pop("seconds")  # a report's summary holds numbers that repeat, not timings
     return summary

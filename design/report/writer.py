@@ -14,11 +14,17 @@ from importlib import metadata
 from pathlib import Path
 
 from swashlab.design.records import write_json_atomic
+from swashlab.design.report.calibration import calibration_section
 from swashlab.design.report.claims import claims_section
 from swashlab.design.report.comparison import metrics_section
 from swashlab.design.report.designs import best_entries, thesis_strategy_entries
 from swashlab.design.report.document import Doc
-from swashlab.design.report.figures import bode_figure, history_figure, pareto_figure
+from swashlab.design.report.figures import (
+    bode_figure,
+    family_colours,
+    history_figure,
+    pareto_figure,
+)
 from swashlab.design.report.reading import normalise, record_name, record_study
 from swashlab.design.report.robustness import robust_section
 from swashlab.design.report.sections import (
@@ -27,6 +33,7 @@ from swashlab.design.report.sections import (
     optimizer_section,
     provenance_section,
 )
+from swashlab.design.report.verification import FIGURE as VERIFICATION_FIGURE
 from swashlab.design.report.verification import verification_section
 from swashlab.models.errors import BadInput, OutputExists
 
@@ -34,7 +41,8 @@ __all__ = ["REPORT_FILES", "write_report"]
 
 
 REPORT_FILES = ("report.md", "report.html", "summary.json", "bode.png")
-"""Files every report has; ``history.png`` and ``pareto.png`` only when there is data."""
+"""Files every report has; ``history.png`` and ``pareto.png`` only when there is data,
+``verification.png`` when the best design was verified on the rig."""
 
 
 def _build(records: list[dict], folder: Path) -> None:
@@ -58,28 +66,35 @@ def _build(records: list[dict], folder: Path) -> None:
 
     strategy_entries = thesis_strategy_entries(reference)
     entries = best_entries(records) + strategy_entries
-    bode = bode_figure(entries, folder / "bode.png")
-    history = history_figure(records, folder / "history.png")
-    pareto, skipped = pareto_figure(records, strategy_entries, folder / "pareto.png")
+    colours = family_colours(records)  # one colour per record in every figure
+    bode = bode_figure(entries, folder / "bode.png", colours)
+    history = history_figure(records, folder / "history.png", colours)
+    pareto, skipped, caveats = pareto_figure(
+        records, strategy_entries, folder / "pareto.png", colours
+    )
 
+    best_section(doc, records)  # the answer first, then the evidence
     provenance_section(doc, records)
     model_section(doc, records)
+    calibration = calibration_section(doc, records)  # default vs identified plant
     optimizer_section(doc, records, history)
     if pareto:
         doc.image(
             "pareto.png",
-            "Objectives of every trial (light; o feasible, x infeasible), "
-            f"the Pareto fronts of {', '.join(pareto)} and the thesis "
-            "strategies (black markers).",
+            "Objectives of every trial (light; o feasible, x infeasible), the Pareto fronts of "
+            f"{', '.join(pareto)} (large markers, not joined: each point is its own design; "
+            "coloured by the third objective when there is one) and the thesis strategies "
+            "(open markers, labelled beside the axes).",
         )
+        if caveats:
+            doc.p("**Caveat:** " + "; ".join(caveats) + ".")
     if skipped:
         doc.p(
             f"Not in the Pareto plot (other objectives than {record_name(records[0])}'s first "
             f"two): {', '.join(skipped)}."
         )
-    best_section(doc, records)
     robust_section(doc, records)
-    verification = verification_section(doc, records)
+    verification = verification_section(doc, records, folder)
     table = metrics_section(doc, records, entries, reference, bode)
     claims = claims_section(doc, records, reference)
 
@@ -88,6 +103,8 @@ def _build(records: list[dict], folder: Path) -> None:
     figures = (
         ["bode.png"] + (["history.png"] if history else []) + (["pareto.png"] if pareto else [])
     )
+    if (folder / VERIFICATION_FIGURE).exists():
+        figures.append(VERIFICATION_FIGURE)
     write_json_atomic(
         folder / "summary.json",
         {
@@ -102,8 +119,10 @@ def _build(records: list[dict], folder: Path) -> None:
             **claims,
             "figures": figures,
             "verification": verification,
+            "calibration": calibration,
             "pareto_records": pareto,
             "pareto_skipped": skipped,
+            "pareto_caveats": caveats,
         },
     )
 

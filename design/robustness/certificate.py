@@ -26,6 +26,7 @@ from scipy.stats import qmc
 from swashlab.design.analysis.evaluation import Design
 from swashlab.design.analysis.stability import is_stable, stable_poles
 from swashlab.design.analysis.threads import one_blas_thread
+from swashlab.design.limits import RANGES
 from swashlab.design.loop.architecture import controlled_linear_model
 from swashlab.design.loop.controller import (
     DESIGN_ALIASES,
@@ -205,8 +206,7 @@ def parse_range(text: str, design: Design) -> tuple[str, tuple[float, float]]:
     if spec.startswith(("±", "+-")) and spec.endswith("%"):
         number = spec.removeprefix("±").removeprefix("+-")[:-1]
         pct = _number(number, text)
-        if pct < 0:
-            raise BadInput(f"range {text}: the percentage must be >= 0")
+        RANGES["percent"].check(f"range {text}", pct)
         value = _nominal(design, name)
         low, high = sorted((value * (1 - pct / 100), value * (1 + pct / 100)))
         _check_one(design, name, low, high, f"{text} ({low:g}:{high:g})")
@@ -270,9 +270,7 @@ def _check_one(design: Design, name: str, low: float, high: float, label: str) -
 
 
 @cache
-def _a_function(
-    kind: str, structure: ControllerStructure
-) -> tuple[ca.Function, tuple[str, ...]]:
+def _a_function(kind: str, structure: ControllerStructure) -> tuple[ca.Function, tuple[str, ...]]:
     model = controlled_linear_model(kind, structure)
     p = ca.SX.sym("p", len(model.parameter_names))
     return ca.Function("A", [p], [model.abcd(p)[0]]), model.parameter_names

@@ -44,7 +44,9 @@ from swashlab.design.optimise.base import (
 from swashlab.design.optimise.ipopt import BandwidthProblem
 from swashlab.design.optimise.ipopt import start_record as ipopt_start_record
 from swashlab.design.optimise.registry import OPTIMISERS, Entry, optimiser
-from swashlab.design.optimise.search import PlanChanged, open_storage, screen
+from swashlab.design.optimise.search import PlanChanged, screen
+from swashlab.design.optimise.storage import open_storage
+from swashlab.design.progress import as_progress, events_only
 from swashlab.design.records import write_json_atomic
 from swashlab.design.study.schema import Study, resolve_limit
 from swashlab.models import PlantParameters
@@ -62,6 +64,7 @@ __all__ = [
     "ipopt_problem",
     "ipopt_start_record",
     "load_result",
+    "open_store",
     "optuna_specs",
     "plan_fingerprint",
     "provenance",
@@ -309,7 +312,7 @@ def study_problem(
     variables, objectives, constraints = optuna_specs(ctx)
     if evaluator is None:
         evaluator = BatchEvaluator(
-            ctx.kind, ctx.structure, ctx.params, ctx.controller, ctx.variables
+            ctx.kind, ctx.structure, ctx.params, ctx.controller, ctx.variables, load=_load(ctx)
         )
     return Problem(
         tuple(variables),
@@ -321,9 +324,17 @@ def study_problem(
     )
 
 
+def _load(ctx: StudyContext) -> bool:
+    """Whether the study names a load metric (the batched evaluator then computes them)."""
+    named = [o.metric for o in ctx.study.objectives] + [c.metric for c, _, _ in ctx.constraints]
+    return any(REGISTRY[m].source == "load" for m in named)
+
+
 def _budget(study: Study, quick: bool) -> Budget:
     o = study.optimizer
-    return Budget(o.trial_budget(quick), o.batch_size, o.start_budget(quick), o.max_iter)
+    return Budget(
+        o.trial_budget(quick), o.batch_size, o.start_budget(quick), o.max_iter, quick=quick
+    )
 
 
 def _optimise(
@@ -331,11 +342,10 @@ def _optimise(
 ) -> OptimiserResult:
     """Run the registered back end, in the study's Optuna storage when it keeps one."""
     study = ctx.study
-    where = study.study.storage or str(study.journal_path)
-    store = None
+    store = lease = None
     if entry.resumable:
-        storage = open_storage(study.study.storage, study.results_dir)
-        store = Store(storage, study.study.name, plan_fingerprint(study), where)
+        store, lease = open_store(study)
+    where = store.where if store else ""
     try:
         return optimiser(entry.name).run(
             problem, _budget(study, quick), seed=study.study.seed, store=store, progress=progress
@@ -347,6 +357,24 @@ def _optimise(
             f"{where} holds trials of a different problem ({', '.join(exc.changed)} changed);"
             " remove it, or give the study another name",
         ) from None
+    finally:
+        if lease is not None:
+            lease.release()
+
+
+def open_store(study: Study, slot: int = 0) -> tuple[Store, Any]:
+    """The study's Optuna storage as a :class:`Store`, with this worker's lease on ``slot`` (or
+    the first free slot after it); a storage URL that cannot be used is one line naming the
+    study file and ``study.storage``, before anything is written."""
+    from swashlab.design.optimise.storage import Lease, StorageError, StorageSpec
+
+    spec = StorageSpec(study.study.storage, study.journal_path)
+    try:
+        storage = open_storage(spec)
+        lease = Lease(spec, study.study.name, slot)
+    except StorageError as exc:
+        raise FileError(study.source, "study.storage", exc.problem) from None
+    return Store(storage, study.study.name, plan_fingerprint(study), spec.where, lease), lease
 
 
 def screened_starts(ctx: StudyContext, count: int) -> list:
@@ -357,8 +385,12 @@ def screened_starts(ctx: StudyContext, count: int) -> list:
     return screen(study_problem(ctx), count, ctx.study.study.seed)
 
 
-def _pick_best(ctx: StudyContext, candidates: list, source: str, limit: int = 8) -> dict | None:
+def _pick_best(
+    ctx: StudyContext, candidates: list, source: str, limit: int = 8, keep: list | None = None
+) -> dict | None:
     records = [ctx.record_design(c, source) for c in candidates[:limit]]
+    if keep is not None:
+        keep.extend(records)
     if not records:
         return None
     return max(records, key=lambda r: _score(ctx, r))
@@ -427,12 +459,23 @@ def _run_robust(ctx: StudyContext, entry: Entry, quick: bool, progress) -> tuple
     )
     _, objectives, constraints = optuna_specs(ctx)
     evaluator = BatchEvaluator(
-        ctx.kind, ctx.structure, ctx.params, ctx.controller, (*ctx.variables, *names)
+        ctx.kind,
+        ctx.structure,
+        ctx.params,
+        ctx.controller,
+        (*ctx.variables, *names),
+        load=_load(ctx),
     )
     robust = RobustEvaluator(
         evaluator, len(ctx.variables), samples, objectives, constraints, study.robust.usage_at
     )
     problem = study_problem(ctx, robust, smooth=entry.gradient, sample_names=tuple(names))
+    events = events_only(progress)
+    events.note(
+        f"robust: the worst case over {samples.shape[0]} plant samples (nominal"
+        + (", the box's vertices" if study.robust.vertices else "")
+        + f", {study.robust.samples} Sobol points)"
+    )
     result = _optimise(ctx, entry, problem, quick, progress)
     status: dict[str, Any] = dict(result.record)
     key = objectives[0].key
@@ -440,13 +483,16 @@ def _run_robust(ctx: StudyContext, entry: Entry, quick: bool, progress) -> tuple
     nominal: tuple = ()
     if entry.gradient:
         searched = result.candidates[0].designs
+        events.note("robust: the nominal optimum beside it (IPOPT on the nominal plant)")
         nominal_run = optimiser("ipopt").run(
             study_problem(ctx, smooth=True).with_starts(searched),
             _budget(study, quick),
             seed=study.study.seed,
+            progress=events,
         )
         status["ipopt_nominal"] = nominal_run.record["ipopt"]
         nominal = nominal_run.candidates[0].designs
+    events.note("robust: re-evaluating the designs exactly, and on every sample")
     nominal_best = _pick_best(ctx, nominal, "nominal optimum") if nominal else None
     guaranteed = study.robust.usage_at == "guaranteed"
     best = ctx.record_design(
@@ -455,12 +501,17 @@ def _run_robust(ctx: StudyContext, entry: Entry, quick: bool, progress) -> tuple
         worst_case(robust, robust_design, key)["value"] if guaranteed else None,
     )
 
+    labels = [c.label for c, _, _ in ctx.constraints if c.metric != "stable"]
+
     def summary(design):
         full = robust.per_sample(np.asarray(design, float)[None, :])
         stable = full["stable"][0]
         violation = np.where(stable, 0.0, 1e3)
-        for c in constraints:
-            violation = np.maximum(violation, np.where(stable, c.violation(full[c.key][0]), 1e3))
+        broken = {"stable": ~stable}  # which constraint each sample violates (issue 14)
+        for label, c in zip(labels, constraints, strict=True):
+            v = c.violation(full[c.key][0])
+            violation = np.maximum(violation, np.where(stable, v, 1e3))
+            broken[label] = stable & (v > CONSTRAINT_RTOL)
         worst = worst_case(robust, design, key)
         violating = int((violation > CONSTRAINT_RTOL).sum())
         return {
@@ -474,6 +525,13 @@ def _run_robust(ctx: StudyContext, entry: Entry, quick: bool, progress) -> tuple
             "worst_sample": dict(zip(names, map(float, samples[worst["sample"]]), strict=True)),
             "all_samples_stable": worst["all_stable"],
             "samples_violating_constraints": violating,
+            "violations_by_constraint": {
+                label: int(mask.sum()) for label, mask in broken.items() if mask.any()
+            },
+            "violating_samples": [
+                {"sample": i, "constraints": [label for label, m in broken.items() if m[i]]}
+                for i in np.flatnonzero(violation > CONSTRAINT_RTOL).tolist()
+            ],
             # the robust objective proper: the worst case with every constraint holding
             "worst_feasible_" + key: worst["value"] if violating == 0 else None,
         }
@@ -507,9 +565,20 @@ def run_study(
     study: Study,
     *,
     quick: bool = False,
-    progress: Callable[[int, int, Any], None] | None = None,
+    progress: Progress | Callable[[int, int, Any], None] | None = None,
+    accept: Callable[..., dict] | None = None,
 ) -> dict:
-    """Run ``study`` (resuming its Optuna storage), write and return its record."""
+    """Run ``study`` (resuming its Optuna storage), write and return its record.
+
+    ``accept`` checks a candidate of a study with ``[acceptance]`` on the nonlinear rig
+    (:func:`swashlab.design.verify.nonlinear.accept_design`, which ``swashlab study run``
+    passes; it lives in a layer above this one); without it the record says the acceptance
+    was not evaluated.
+
+    ``progress`` (:mod:`swashlab.design.progress`; None: silent) hears every phase: the search's
+    batches, IPOPT's starts and iterations, the exchange rounds, the exact checks."""
+    progress = as_progress(progress)
+    events = events_only(progress)
     ctx = StudyContext(study)
     entry = OPTIMISERS[study.optimizer.method]
     status: dict[str, Any] = {}
@@ -524,11 +593,16 @@ def run_study(
             problem = Problem(tuple(variables), (), (), None)
         result = _optimise(ctx, entry, problem.with_starts([study.initial]), quick, progress)
         status.update(result.record)
-        picks = [_pick_best(ctx, c.designs, c.source) for c in result.candidates]
+        events.note("re-evaluating the best candidates exactly")
+        records: list[dict] = []
+        picks = [_pick_best(ctx, c.designs, c.source, keep=records) for c in result.candidates]
         if len(picks) > 1:
             status[f"{result.candidates[0].source}_best"] = picks[0]  # beside the polished
         found = [p for p in picks if p is not None]
         best = max(found, key=lambda r: _score(ctx, r)) if found else None
+        if study.acceptance is not None:
+            events.note("checking the best candidates on the nonlinear rig ([acceptance])")
+            best, acceptance_record = _accept(ctx, records, best, accept)
     record = {
         "provenance": provenance(study, quick),
         "study": study.to_dict(),
@@ -541,12 +615,70 @@ def run_study(
     }
     if study.robust is not None:
         record["robust"] = robust_record
+    if study.acceptance is not None:
+        record["acceptance"] = acceptance_record
     if study.compare.thesis_strategies:
+        events.note("evaluating the thesis strategies beside it")
         optimised = best if entry.searches else None
         record["thesis_strategies"] = _strategies_record(ctx, optimised)
     record["seconds"] = time.perf_counter() - started
     write_json_atomic(study.results_dir / RESULT_FILE, record)
     return record
+
+
+def _accept(
+    ctx: StudyContext, records: list[dict], best: dict | None, accept: Callable[..., dict] | None
+) -> tuple[dict | None, dict]:
+    """The best linear candidate that passes ``[acceptance]`` on the nonlinear rig.
+
+    Feasible candidates are tried best first (distinct designs, at most ``candidates``) until
+    one passes; each tried one is recorded with every criterion's value and why it passed or
+    failed. When none passes, the linear best stays the best but is no longer feasible.
+    """
+    spec = ctx.study.acceptance
+    criteria = spec.model_dump(exclude_none=True)
+    if accept is None:
+        return best, {"criteria": criteria, "evaluated": False, "candidates": []}
+    ranked, seen = [], set()
+    for r in sorted(records, key=lambda r: _score(ctx, r), reverse=True):
+        key = tuple(r["variables"].values())
+        if r["feasible"] and key not in seen:
+            seen.add(key)
+            ranked.append(r)
+    rows, chosen = [], None
+    supply = spec.collective_supply_pressure_min_mpa
+    for r in ranked[: spec.candidates]:
+        result = accept(
+            design_from_dict(r["design"]),
+            amplitude_m=spec.amplitude_m,
+            bandwidth_ratio_min=spec.bandwidth_ratio_min,
+            supply_pressure_min_pa=None if supply is None else supply * 1e6,
+        )
+        rejected = [c["why"] for c in result["checks"] if not c["passed"]]
+        rows.append(
+            {
+                "source": r["source"],
+                "variables": r["variables"],
+                "objectives": r["objectives"],
+                "accepted": bool(result["passed"]),
+                "rejected_because": rejected,
+                "checks": result["checks"],
+            }
+        )
+        if result["passed"]:
+            chosen = r
+            break
+    out = {"criteria": criteria, "evaluated": True, "candidates": rows}
+    out["accepted"] = len(rows) - 1 if chosen is not None else None
+    if chosen is not None:
+        chosen = {**chosen, "acceptance": rows[-1]}
+        if len(rows) > 1:
+            chosen["source"] += f"; best of {len(rows)} candidates to pass [acceptance]"
+        return chosen, out
+    if best is not None and ranked:
+        best = {**best, "feasible_linear": best["feasible"], "feasible": False}
+        best["source"] += "; no candidate passes [acceptance]"
+    return best, out
 
 
 def load_result(results_dir: Path) -> dict:

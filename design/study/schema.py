@@ -82,6 +82,7 @@ __all__ = [
     "METHODS",
     "METRICS",
     "MULTI_OBJECTIVE_METHODS",
+    "Acceptance",
     "Compare",
     "Constraint",
     "MetricInfo",
@@ -96,6 +97,7 @@ __all__ = [
     "StudyInfo",
     "Variable",
     "load_study",
+    "parameter_file_overrides",
     "read_toml",
     "resolve_limit",
 ]
@@ -472,6 +474,34 @@ class Robust(_Table):
         return out
 
 
+class Acceptance(_Table):
+    """``[acceptance]``: nonlinear checks of the final candidates after the linear search.
+
+    The best ``candidates`` feasible designs of the search (best first) are simulated on the
+    nonlinear rig (:func:`~swashlab.design.verify.nonlinear.accept_design`); the study's best
+    is the best one that passes every criterion given, and the record says which candidates
+    were rejected and why. Not part of the plan: stored trials stay valid when it changes.
+    """
+
+    amplitude_m: Annotated[FiniteFloat, Field(gt=0.0, le=0.05)] = 0.01
+    """Pilot amplitude of the sine tests [m]."""
+    bandwidth_ratio_min: Annotated[FiniteFloat, Field(gt=0.0, le=2.0)] | None = None
+    """Large-signal −3 dB bandwidth at ``amplitude_m`` / small-signal bandwidth, at least."""
+    collective_supply_pressure_min_mpa: Annotated[FiniteFloat, Field(gt=0.0, le=100.0)] | None = (
+        None
+    )
+    """Minimum supply pressure [MPa] of a collective sine (all three FCAs) at the bandwidth."""
+    candidates: Annotated[int, Field(ge=1, le=8)] = 3
+
+    @model_validator(mode="after")
+    def _some(self) -> Acceptance:
+        if self.bandwidth_ratio_min is None and self.collective_supply_pressure_min_mpa is None:
+            raise FieldIssue(
+                (), "needs bandwidth_ratio_min and/or collective_supply_pressure_min_mpa"
+            )
+        return self
+
+
 # --------------------------------------------------------------------------------------------
 # the study
 # --------------------------------------------------------------------------------------------
@@ -495,6 +525,7 @@ class Study(_Table):
     optimizer: Optimizer
     compare: Compare = Field(default_factory=Compare)
     robust: Robust | None = None
+    acceptance: Acceptance | None = None
 
     _source: str = PrivateAttr(default="<dict>")
     _file_hash: str | None = PrivateAttr(default=None)
@@ -551,6 +582,8 @@ class Study(_Table):
                     ("objectives", i), f"{label} is already objectives[{labels.index(label)}]"
                 )
         params = self.plant_parameters()
+        if self.acceptance is not None and self.robust is not None:
+            raise FieldIssue(("acceptance",), "not available with [robust] (a nominal check)")
         if self.robust is not None:
             if self.optimizer.method not in ROBUST_METHODS:
                 needs = " or ".join(ROBUST_METHODS)
@@ -718,6 +751,12 @@ def _parameter_file(data: dict, folder: Path) -> dict:
     kind = model.get("kind") if model.get("kind") in ("2mass", "3mass") else None
     values = file_overrides(model["parameters"], folder, exclude=exclude, kind=kind)
     return {**data, "model": {**model, "parameters": values}}
+
+
+def parameter_file_overrides(data: dict, folder: Path) -> dict:
+    """A parsed study-like file with ``[model] parameters = "FILE"`` (relative to ``folder``)
+    replaced by the file's overrides table (the study's design variables left out)."""
+    return _parameter_file(data, folder)
 
 
 def load_study(path: str | Path) -> Study:

@@ -27,11 +27,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from swashlab.design.analysis.evaluation import Design, evaluate
+from swashlab.design.analysis.metrics import frequency_response
+from swashlab.design.analysis.modal import ModalStack
 from swashlab.design.loop.architecture import controlled_system
 from swashlab.design.verify.stiffness import DEFAULT_BAND_HZ, load_metrics
 from swashlab.models.extraction import response
@@ -41,10 +44,17 @@ from swashlab.models.runs import Waveform
 
 __all__ = [
     "AMPLITUDE_RATIOS",
+    "SETTLE_TOLERANCE",
+    "SWEEP_PERIODS",
     "SWEEP_RATIOS",
+    "USAGE_OUTPUTS",
     "Check",
     "LargeSignal",
+    "Settle",
     "Verification",
+    "accept_design",
+    "settle_time",
+    "transient_settle",
     "verify_design",
 ]
 
@@ -57,6 +67,16 @@ AMPLITUDE_RATIOS = (1.0, 0.3, 0.1)
 STEP_RATE = 2000.0  # 1/s: tanh step of ~1 ms rise, a step for any loop below ~100 Hz
 STEP_TIME_S = 0.05
 SUPPLY_TOLERANCE_PA = 1e4  # P_S within this of the pump's full-flow pressure still "holds"
+SETTLE_MIN_S, SETTLE_MAX_S = 0.3, 3.0
+SETTLE_TOLERANCE = 1e-4
+"""Largest transient left in a fitted phasor, relative to the steady amplitude (linear loop):
+1e-4 is 0.0009 dB and 0.006°, against the 0.05 dB / 0.5° of the small-signal check; the
+large-signal runs' modes the linear loop only approximates (measured on the main study's best
+design against the 3 s slowest-mode rule: ``tests/verify/test_verify_design.py``)."""
+SWEEP_PERIODS = 3
+"""Whole cycles fitted per large-signal sine point."""
+USAGE_OUTPUTS = ("x_p", "x_R", "x_v", "Q_L")
+"""Outputs whose transient must have died before a sine test's fit and peaks."""
 
 
 @dataclass(frozen=True)
@@ -69,9 +89,14 @@ class Check:
     verdict: str
     numbers: dict[str, float] = field(default_factory=dict)
     linear: dict[str, float] = field(default_factory=dict)
+    trace: dict[str, np.ndarray] | None = field(default=None, repr=False, compare=False)
+    """Time series [SI] for the report's figures (``time``, ``P_S``, ``Q_demand``); not in
+    :meth:`to_dict`."""
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(dataclasses.replace(self, trace=None))
+        out.pop("trace")
+        return out
 
 
 @dataclass(frozen=True)
@@ -135,12 +160,50 @@ def settle_time(poles: np.ndarray) -> float:
     """Transient to discard [s]: 1 % of the slowest closed-loop mode, within 0.3..3 s."""
     sigma = np.abs(np.real(poles))
     sigma = sigma[sigma > 0]
-    return float(np.clip(4.6 / sigma.min(), 0.3, 3.0)) if sigma.size else 3.0
+    return float(np.clip(4.6 / sigma.min(), SETTLE_MIN_S, SETTLE_MAX_S)) if sigma.size else 3.0
 
 
-def _sine_point(rig: Rig, output: str, amplitude: float, f_hz: float, dc: float, settle: float):
-    periods = 3
-    result = rig.run(settle + periods / f_hz, {"F.x_i": Waveform(0.0, amplitude, f_hz)})
+def transient_settle(
+    design: Design, input_name: str, outputs: tuple[str, ...], freqs_hz, periods: int
+) -> float:
+    """Transient to discard [s] before fitting ``periods`` whole cycles, from the linear loop.
+
+    A sine ``A·sin(ωt)`` switched on at rest leaves, in each output, the modes
+    ``c_k·e^{λ_k t}`` with ``c_k = A·r_k·ω/(λ_k² + ω²)`` (r_k the channel's residues). Over a
+    window of whole cycles [t0, t0 + T] the fit's phasor picks up at most
+    ``|c_k|·2·e^{σ_k t0}·|e^{(λ_k − jω)T} − 1| / (|λ_k − jω|·T)`` of each: a slow mode with a
+    small residue (an SCA integrator's) barely leaks into the fundamental. The settle is the
+    first t0 (10 ms steps, :data:`SETTLE_MIN_S`..:data:`SETTLE_MAX_S`) where the sum is below
+    :data:`SETTLE_TOLERANCE` of the steady amplitude, for every output and frequency; the
+    slowest-mode rule (:func:`settle_time`) waited 3 s for the main study's best design where
+    this needs about 0.5 s.
+    """
+    ss = design.state_space()
+    modal = ModalStack(np.asarray(ss.A, float)[None])
+    lam = modal.lam[0]
+    t0 = np.arange(SETTLE_MIN_S, SETTLE_MAX_S + 1e-9, 0.01)
+    worst = SETTLE_MIN_S
+    names = {s.name for s in ss.outputs}
+    for output in (o for o in outputs if o in names):
+        _, b, c, d = ss.channel(output, input_name)
+        r = modal.residues(np.asarray(b, float)[None], np.asarray(c, float)[None])[0]
+        for f in freqs_hz:
+            w = 2 * np.pi * f
+            steady = abs(d + np.sum(r / (1j * w - lam)))
+            if not (steady > 0 and math.isfinite(steady)):
+                continue
+            z, window = lam - 1j * w, periods / f
+            leak = 2 * np.abs(np.expm1(z * window)) / (np.abs(z) * window)
+            weight = np.abs(r * w / (lam**2 + w**2)) * leak / steady
+            error = np.exp(np.outer(t0, lam.real)) @ weight
+            ok = np.flatnonzero(error <= SETTLE_TOLERANCE)
+            worst = max(worst, float(t0[ok[0]]) if ok.size else SETTLE_MAX_S)
+    return worst
+
+
+def _sine_point(rig: Rig, output: str, amplitude: float, f_hz: float, dc: float, settle):
+    waves = {"F.x_i": Waveform(0.0, amplitude, f_hz)}
+    result, settle = _settled_run(rig, settle, f_hz, SWEEP_PERIODS, waves, ("F",))
     if not result.ok:
         return None, result.reason
     h = response(result.time, result[f"F.{output}"], result.inputs["F.x_i"], f_hz, settle_s=settle)
@@ -165,7 +228,7 @@ def large_signal(
     amplitude: float,
     f_linear: float,
     dc: float,
-    settle: float,
+    settle: float | Callable[[float], float],
     ratios: tuple[float, ...] = SWEEP_RATIOS,
 ) -> LargeSignal:
     """Sweep ``ratios`` × ``f_linear`` plus one refinement of the −3 dB bracket."""
@@ -220,7 +283,7 @@ def _shared_sine(
     pattern: tuple[float, float, float],
     amplitude: float,
     f_hz: float,
-    settle: float,
+    settle: float | Settle,
     linear_flow_per_fca: float,
 ) -> Check:
     periods = 4
@@ -229,7 +292,7 @@ def _shared_sine(
         for fca, k in zip(("F", "L", "R"), pattern, strict=True)
         if k
     }
-    result = rig.run(settle + periods / f_hz, waves)
+    result, _ = _settled_run(rig, settle, f_hz, periods, waves, rig.fca_names)
     if not result.ok:
         return Check(name, False, False, f"simulation failed: {result.reason}")
     usage = usage_peaks(result, rig)
@@ -253,6 +316,7 @@ def _shared_sine(
         verdict,
         numbers,
         {"peak_flow_demand_l_per_min": linear_demand},
+        {"time": result.time, "P_S": result["P_S"], "Q_demand": result["Q_demand"]},
     )
 
 
@@ -283,10 +347,10 @@ def _step(rig: Rig, design: Design, amplitude: float, ev) -> Check:
     return Check("step", True, passed, verdict, numbers, linear)
 
 
-def _load(rig: Rig, design: Design, f_hz: float, settle: float) -> Check:
+def _load(rig: Rig, design: Design, f_hz: float, settle: float | Settle) -> Check:
     periods = 4
     waves = {"F.F_ext": Waveform(-5e3, -1e3, f_hz)}
-    result = rig.run(settle + periods / f_hz, waves)
+    result, settle = _settled_run(rig, settle, f_hz, periods, waves, ("F",))
     if not result.ok:
         return Check(
             "load", False, False, f"under the 5 kN static load, simulation failed: {result.reason}"
@@ -357,6 +421,58 @@ def _bandwidth_check(big: LargeSignal, amplitude_m: float, f_lin: float, peak_db
     )
 
 
+@dataclass(frozen=True)
+class Settle:
+    """A sine test's settle: :func:`transient_settle` at its frequency while the run stays
+    linear, ``fallback_s`` (:func:`settle_time`'s slowest-mode rule) for a run that saturates
+    the spool, whose slow transient the linear loop does not predict (measured at 1.2 × the
+    bandwidth at 1 cm: 54° off after 0.5 s, 0.5° after 3 s)."""
+
+    design: Design
+    input_name: str
+    outputs: tuple[str, ...]
+    periods: int
+    fallback_s: float
+
+    def __call__(self, f_hz: float) -> float:
+        linear = transient_settle(self.design, self.input_name, self.outputs, (f_hz,), self.periods)
+        return min(linear, self.fallback_s)
+
+    def linear_spool_m(self, waves: dict[str, Waveform]) -> float:
+        """The linear loop's peak spool opening [m] for the largest of ``waves`` on the
+        settle's input (``|offset·G(0)| + |amplitude·G(jω)|``): a run that will saturate is
+        given the fallback at once instead of after a wasted short run."""
+        a, b, c, d = self.design.state_space().channel("x_v", self.input_name)
+        peak = 0.0
+        for name, wave in waves.items():
+            if name.rsplit(".", 1)[-1] != self.input_name:
+                continue
+            f = np.array([0.0, wave.frequency_hz])
+            g = np.abs(frequency_response(a, b, c, d, f))
+            peak = max(peak, abs(wave.offset) * g[0] + abs(wave.amplitude) * g[1])
+        return float(peak)
+
+
+def _saturates(result, rig: Rig, names: tuple[str, ...]) -> bool:
+    limit = 0.999 * rig.params.valve_max_opening
+    return any(float(np.abs(result[f"{n}.x_v"]).max()) >= limit for n in names)
+
+
+def _settled_run(rig: Rig, settle, f_hz: float, periods: int, waves, names: tuple[str, ...]):
+    """``rig.run`` over settle + ``periods`` cycles; a :class:`Settle` run that saturates the
+    spool is run again with its fallback. Returns (run, settle used)."""
+    first = settle(f_hz) if callable(settle) else settle
+    limit = 0.9 * rig.params.valve_max_opening
+    if isinstance(settle, Settle) and settle.linear_spool_m(waves) >= limit:
+        first = settle.fallback_s  # the linear loop already says it saturates
+    result = rig.run(first + periods / f_hz, waves)
+    if isinstance(settle, Settle) and result.ok and first < settle.fallback_s:
+        if _saturates(result, rig, names):
+            first = settle.fallback_s
+            result = rig.run(first + periods / f_hz, waves)
+    return result, first
+
+
 def verify_design(
     design: Design,
     *,
@@ -381,7 +497,8 @@ def verify_design(
     channel = ev.channels[output]
     f_lin, dc = channel.bandwidth_hz, channel.dc_gain
     one, three = _rigs(design, rig_params)
-    settle = settle_time(ev.poles.values)
+    fallback = settle_time(ev.poles.values)
+    settle = Settle(design, "x_i", USAGE_OUTPUTS, SWEEP_PERIODS, fallback)
     sweeps = tuple(
         large_signal(
             one,
@@ -405,10 +522,11 @@ def verify_design(
     else:
         checks.append(_bandwidth_check(big, amplitude_m, f_lin, big.linear_peak_db))
     per_fca = ev.sine_usage.peak_flow_l_per_min if ev.sine_usage else math.nan
+    shared = Settle(design, "x_i", USAGE_OUTPUTS, 4, fallback)
     for name, pattern in (("collective", (1, 1, 1)), ("cyclic", (0, 1, -1))):
-        checks.append(_shared_sine(name, three, pattern, amplitude_m, f_lin, settle, per_fca))
+        checks.append(_shared_sine(name, three, pattern, amplitude_m, f_lin, shared, per_fca))
     checks.append(_step(one, design, amplitude_m, ev))
-    checks.append(_load(one, design, f_lin, settle))
+    checks.append(_load(one, design, f_lin, Settle(design, "F_ext", ("x_p",), 4, fallback)))
     return Verification(
         amplitude_m,
         f_lin,
@@ -417,3 +535,84 @@ def verify_design(
         tuple(checks),
         time.perf_counter() - started,
     )
+
+
+def accept_design(
+    design: Design,
+    *,
+    amplitude_m: float = 0.01,
+    bandwidth_ratio_min: float | None = None,
+    supply_pressure_min_pa: float | None = None,
+    rig_params: RigParameters | None = None,
+) -> dict:
+    """A study's nonlinear acceptance of one candidate: ``passed`` and one row per criterion.
+
+    - ``bandwidth_ratio_min``: the rotor output's large-signal −3 dB bandwidth at
+      ``amplitude_m`` (sine tests at :data:`SMALL_SWEEP_RATIOS` × the linear bandwidth, plus
+      the bracket's refinement) at least this multiple of the small-signal (linear) one; a
+      response still above −3 dB at 1.2 × passes;
+    - ``supply_pressure_min_pa``: the minimum supply pressure of the collective sine
+      (``amplitude_m`` on all three FCAs at the linear bandwidth, one pump) at least this.
+
+    A failed simulation rejects the candidate with its reason.
+    """
+    rig_params = rig_params or RigParameters.thesis()
+    ev = evaluate(design, usage_amplitude_m=amplitude_m)
+    rows: list[dict] = []
+    if not ev.stable:
+        rows.append(_row("linear", math.nan, None, False, "the linear loop is unstable"))
+        return {"passed": False, "checks": rows}
+    channel = ev.channels[design.rotor_output]
+    f_lin = channel.bandwidth_hz
+    one, three = _rigs(design, rig_params)
+    fallback = settle_time(ev.poles.values)
+    settle = Settle(design, "x_i", USAGE_OUTPUTS, SWEEP_PERIODS, fallback)
+    if bandwidth_ratio_min is not None:
+        big = large_signal(
+            one, design.rotor_output, amplitude_m, f_lin, channel.dc_gain, settle,
+            SMALL_SWEEP_RATIOS,
+        )  # fmt: skip
+        if big.reason:
+            rows.append(_row("bandwidth_ratio", math.nan, bandwidth_ratio_min, False, big.reason))
+        else:
+            check = _bandwidth_check(big, amplitude_m, f_lin, big.peak_db)
+            if math.isnan(big.bandwidth_hz):  # not bracketed: above or below the sweep
+                ratio = math.inf if check.passed else 0.0
+            else:
+                ratio = big.bandwidth_hz / f_lin
+            rows.append(
+                _row(
+                    "bandwidth_ratio",
+                    ratio,
+                    bandwidth_ratio_min,
+                    ratio >= bandwidth_ratio_min,
+                    f"large-signal bandwidth at {amplitude_m * 100:g} cm / linear {f_lin:.4g} Hz"
+                    f" = {ratio:.3f} (at least {bandwidth_ratio_min:g})",
+                )
+            )
+    if supply_pressure_min_pa is not None:
+        per_fca = ev.sine_usage.peak_flow_l_per_min if ev.sine_usage else math.nan
+        shared = Settle(design, "x_i", USAGE_OUTPUTS, 4, fallback)
+        check = _shared_sine("collective", three, (1, 1, 1), amplitude_m, f_lin, shared, per_fca)
+        if not check.ok:
+            rows.append(_row("collective_supply_pressure_mpa", math.nan,
+                             supply_pressure_min_pa / 1e6, False, check.verdict))  # fmt: skip
+        else:
+            p_min = check.numbers["min_supply_pressure_mpa"]
+            bound = supply_pressure_min_pa / 1e6
+            rows.append(
+                _row(
+                    "collective_supply_pressure_mpa",
+                    p_min,
+                    bound,
+                    p_min >= bound,
+                    f"collective {amplitude_m * 100:g} cm sine at {f_lin:.4g} Hz: minimum supply "
+                    f"pressure {p_min:.3f} MPa (at least {bound:g} MPa); peak demand "
+                    f"{check.numbers['peak_flow_demand_l_per_min']:.1f} L/min",
+                )
+            )
+    return {"passed": all(r["passed"] for r in rows), "checks": rows}
+
+
+def _row(name: str, value: float, bound: float | None, passed: bool, why: str) -> dict:
+    return {"criterion": name, "value": value, "min": bound, "passed": bool(passed), "why": why}

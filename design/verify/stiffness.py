@@ -3,9 +3,10 @@
 Stiffness against the load is part of every flight-control actuator's specification: the force
 amplitude that moves the cylinder by a unit amplitude at a frequency, pilot at rest. Computed
 from the design's closed-loop linear model (``F_ext`` acts on the outermost mass, as in the
-plant), its minimum over a band (a log grid, then Brent's method in log f), and the rotor
-output's response |x_R/F_ext| to the same load. Not yet a study metric (the metric registry is
-being built); ``swashlab verify`` and the report print it.
+plant), its minimum over any band (:func:`~swashlab.design.analysis.load.band_minimum`, the
+study metrics' algorithm) and at any frequencies, and the rotor output's response |x_R/F_ext|
+to the same load; ``swashlab verify`` and the report print it. The study metrics
+(``load_stiffness_*``) are those of :mod:`swashlab.design.analysis.load`.
 """
 
 from __future__ import annotations
@@ -14,15 +15,15 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from swashlab.design.analysis.evaluation import Design
+from swashlab.design.analysis.load import LOAD_BAND_HZ, LOAD_POINTS, band_minimum
 from swashlab.design.analysis.metrics import frequency_response
 from swashlab.models.errors import BadInput
 
 __all__ = ["DEFAULT_BAND_HZ", "Stiffness", "dynamic_stiffness", "load_metrics"]
 
-DEFAULT_BAND_HZ = (0.1, 20.0)
+DEFAULT_BAND_HZ = LOAD_BAND_HZ
 """The band of the minimum: the pilot's and the rotor's frequencies (thesis 3.1.4.2, 4.4)."""
 
 
@@ -49,25 +50,16 @@ def load_metrics(
     *,
     band_hz: tuple[float, float] = DEFAULT_BAND_HZ,
     frequencies_hz: tuple[float, ...] = (),
-    points: int = 400,
+    points: int = LOAD_POINTS,
 ) -> Stiffness:
     """The design's load metrics (see the module docstring)."""
     low, high = band_hz
     if not (0 < low < high and math.isfinite(high)):
         raise BadInput(f"band: expected 0 < low < high, got {band_hz}")
-    f = np.geomspace(low, high, points)
-    k = dynamic_stiffness(design, f)
-    i = int(np.argmin(k))
-    f_min, k_min = float(f[i]), float(k[i])
-    if 0 < i < points - 1:  # Brent on log f between the grid neighbours of the minimum
-        result = minimize_scalar(
-            lambda x: float(dynamic_stiffness(design, [math.exp(x)])[0]),
-            bounds=(math.log(f[i - 1]), math.log(f[i + 1])),
-            method="bounded",
-            options={"xatol": 1e-10},
-        )
-        if result.fun < k_min:
-            f_min, k_min = math.exp(float(result.x)), float(result.fun)
+    k_min, f_min = band_minimum(
+        lambda f: dynamic_stiffness(design, f), 1, (float(low), float(high)), points
+    )
+    k_min, f_min = float(k_min[0]), float(f_min[0])
     at = {
         float(fr): float(v)
         for fr, v in zip(frequencies_hz, dynamic_stiffness(design, frequencies_hz), strict=True)

@@ -10,6 +10,7 @@ import pytest
 from swashlab.design.analysis import registry as registry_module
 from swashlab.design.analysis.batch import BatchEvaluator
 from swashlab.design.analysis.evaluation import Design, evaluate
+from swashlab.design.analysis.load import LOAD_KEYS
 from swashlab.design.analysis.registry import REGISTRY, Metric
 from swashlab.design.gaintable import table as gain_table
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
@@ -43,7 +44,7 @@ def exact():
 
 @pytest.fixture(scope="module")
 def batched():
-    batch = BatchEvaluator("3mass", STRUCTURE, thesis(), CONTROLLER, ("sca_kp",))
+    batch = BatchEvaluator("3mass", STRUCTURE, thesis(), CONTROLLER, ("sca_kp",), load=True)
     return {k: v[0] for k, v in batch.evaluate(np.array([[0.5]])).items()}
 
 
@@ -64,9 +65,10 @@ def test_every_study_metric_is_computed_exactly_and_batched_under_the_registry_k
     exact_only = {"rise_time_s", "settling_time_s", "overshoot_pct", "gain_margin_db"}
     exact_only |= {"step_spool_opening_m", "step_flow_l_per_min", "step_piston_travel_m"}
     assert set(without_batch) == exact_only
-    # the batched dict holds exactly the registry's keys for both outputs
+    # the batched dict holds exactly the registry's keys for both outputs (with the load
+    # metrics, which the sweep does not compute)
     expected = set(REGISTRY.sweep_columns(("x_p", "x_R"), ("x_p", "x_R"), REGISTRY.usage))
-    assert set(batched) == expected
+    assert set(batched) == expected | {f"{o}.{k}" for o in ("x_p", "x_R") for k in LOAD_KEYS}
 
 
 def test_frequency_metrics_are_in_the_registry_units(exact):
@@ -140,10 +142,16 @@ def test_schema_accepts_the_registry_metrics_and_rejects_others_with_its_list():
         objective = {"metric": metric, "output": "x_R", "direction": "maximize"}
         Study.from_dict({**base, "objectives": [objective]})
     with pytest.raises(StudyError) as info:
+        Study.from_dict({**base, "objectives": [{**base["objectives"][0], "metric": "zzz"}]})
+    assert str(info.value) == (
+        "<dict>: objectives[0].metric: unknown 'zzz'; expected one of "
+        + ", ".join(REGISTRY.objective_metrics)
+    )
+    # more than eight choices: a near miss names the closest one instead of the list
+    with pytest.raises(StudyError) as info:
         Study.from_dict({**base, "objectives": [{**base["objectives"][0], "metric": "notch_hz"}]})
     assert str(info.value) == (
-        "<dict>: objectives[0].metric: unknown 'notch_hz'; expected one of "
-        + ", ".join(REGISTRY.objective_metrics)
+        "<dict>: objectives[0].metric: unknown 'notch_hz'; did you mean 'bandwidth_hz'?"
     )
     # an evaluator-only metric is not a study's to bound
     assert REGISTRY["dc_gain"].study is None

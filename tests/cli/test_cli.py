@@ -1,6 +1,7 @@
 """The command line, run from outside as a user would (subprocess)."""
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -99,6 +100,29 @@ def test_strategies_writes_a_bode_plot(tmp_path):
     assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
     assert len(data["strategies"]) == 12
     assert {s["f2_f1"] for s in data["strategies"]} == {0.0, 0.33, 1.0, 3.0}
+
+
+def test_strategies_plot_without_a_path_goes_to_a_results_folder(tmp_path):
+    # issue 14, finding 5: `--plot` alone writes into results/strategies/ (git-ignored), not
+    # into the current folder; --out moves it; an explicit file name is used as given
+    proc = subprocess.run(
+        [SWASHLAB, "strategies", "2mass", "--plot"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr
+    png = tmp_path / "results" / "strategies" / "strategies-2mass.png"
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert [p.name for p in tmp_path.iterdir()] == ["results"]
+    assert proc.stdout.rstrip().endswith("results/strategies/strategies-2mass.png")
+    out = tmp_path / "elsewhere"
+    data = json.loads(run("strategies", "2mass", "--json", "--out", str(out), "--plot").stdout)
+    assert data["plot"] == str(out / "strategies-2mass.png")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (out / "strategies-2mass.png").stat().st_mode & 0o777 == 0o666 & ~umask
 
 
 def test_simulate_low_f_reports_pressures_within_supply():

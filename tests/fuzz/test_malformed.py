@@ -17,6 +17,8 @@ import pytest
 import scipy.io
 from fuzzkit import SCHEDULE, STUDIES, STUDY, SWEEP, refused
 
+from swashlab.design.limits import RANGES, stroke_range
+
 _NUMBER = re.compile(r"^(\s*)([A-Za-z_][\w]*)(\s*=\s*)(-?[0-9][0-9_.eE+-]*)(.*)$")
 _KEY = re.compile(r"^(\s*)([A-Za-z_][\w]*)(\s*=.*)$")
 _HEADER = re.compile(r"^\[[^\[].*\]\s*(#.*)?$")
@@ -126,6 +128,58 @@ COMMAND_LINES = [
 @pytest.mark.parametrize("argv, name", COMMAND_LINES, ids=[" ".join(a) for a, _ in COMMAND_LINES])
 def test_bad_command_line_is_refused(tmp_path, capsys, argv, name):
     refused(capsys, argv, name, tmp_path)
+
+
+_STROKE = stroke_range(0.04).text()  # the datasheet's ±40 mm half stroke
+_AMPLITUDE = stroke_range(0.04, amplitude=True).text()
+_BOX = ["certify", "2mass", "--range", "rotor_mass=±5%"]
+_SMALL_STROKE = ["--param", "piston_half_stroke=0.005"]
+PHYSICAL_RANGES = [
+    (["kinematics", "--col", "0.041"], ("--col", _STROKE)),
+    (["kinematics", "--col", "0", "--lon", "-0.05"], ("--lon", _STROKE)),
+    (["kinematics", "--fca", "0", "0.05", "0"], ("--fca", _STROKE)),
+    (["kinematics", "--col", "0", "--side", "inf"], ("--side", RANGES["side_m"].text())),
+    (["kinematics", "--col", "0", "--side", "100"], ("--side", RANGES["side_m"].text())),
+    (["evaluate", "2mass", "--servo-damping", "nan"], ("--servo-damping", "(0, 100]")),
+    (["evaluate", "2mass", "--servo-damping", "-1"], ("--servo-damping", "(0, 100]")),
+    (["evaluate", "2mass", "--servo-damping", "1e9"], ("--servo-damping", "(0, 100]")),
+    (["evaluate", "--table", "t.json", "--at", "inf"], ("--at", "finite")),
+    (["import", "t.json", "--at", "nan"], ("--at", "finite")),
+    (["verify", "--design", "K_P=1", "--amplitude", "1"], ("--amplitude", _AMPLITUDE)),
+    (["verify", "--design", "K_P=1", "--amplitude", "0"], ("--amplitude", _AMPLITUDE)),
+    (["verify", "--design", "K_P=1", "--amplitude", "-0.01"], ("--amplitude", _AMPLITUDE)),
+    (["verify", "--design", "K_P=1", "--amplitude", "nan"], ("--amplitude", _AMPLITUDE)),
+    (["verify", "--design", "K_P=1", *_SMALL_STROKE], ("--amplitude", "(0, 0.005] m")),
+    (["verify", "--design", "K_P=1", "--servo-damping", "0"], ("--servo-damping", "(0, 100]")),
+    (["model", "simulate", "LOW_F", "--duration", "1e12"], ("--duration", "(0, 600] s")),
+    (["model", "simulate", "LOW_F", "--duration", "0"], ("--duration", "(0, 600] s")),
+    (["model", "simulate", "LOW_F", "--duration", "nan"], ("--duration", "(0, 600] s")),
+    (["certify", "2mass", "--range", "rotor_mass=±150%"], ("rotor_mass", "[0, 99] %")),
+    (["certify", "2mass", "--range", "rotor_mass=±nan%"], ("rotor_mass", "[0, 99] %")),
+    ([*_BOX, "--samples", "-1"], ("--samples", RANGES["samples"].text())),
+    ([*_BOX, "--samples", "100000000000"], ("--samples", RANGES["samples"].text())),
+    ([*_BOX, "--seed", "-1"], ("--seed", RANGES["seed"].text())),
+    ([*_BOX, "--decay-steps", "1000000000"], ("--decay-steps", "[0, 60]")),
+    ([*_BOX, "--decay-steps", "-1"], ("--decay-steps", "[0, 60]")),
+    ([*_BOX, "--servo-damping", "inf"], ("--servo-damping", "(0, 100]")),
+    (["strategies", "--servo-damping", "nan"], ("--servo-damping", "(0, 100]")),
+    (["strategies", "--servo-damping", "0"], ("--servo-damping", "(0, 100]")),
+    (["identify", "x.toml", "--next-tests", "1000000000"], ("--next-tests", "[0, 100]")),
+    (["identify", "x.toml", "--next-tests", "-1"], ("--next-tests", "[0, 100]")),
+    (["sweep", str(SWEEP), "--set", "K_ls=nan"], ("--set K_ls", "finite")),
+    (["sweep", str(SWEEP), "--set", "blade_mass=-inf"], ("--set blade_mass", "finite")),
+    (["sweep", str(SWEEP), "--row", "-1"], ("--row", RANGES["row"].text())),
+    (["sweep", str(SWEEP), "--row", "1e3"], ("--row", "integer")),
+]
+"""Every command-line number with a physical range, out of it: refused with the flag and the
+range (:data:`swashlab.design.limits.RANGES`) in the one line, before any work."""
+
+
+@pytest.mark.parametrize(
+    "argv, names", PHYSICAL_RANGES, ids=[" ".join(a) for a, _ in PHYSICAL_RANGES]
+)
+def test_number_out_of_its_physical_range_is_refused(tmp_path, capsys, argv, names):
+    refused(capsys, argv, names, tmp_path)
 
 
 def _drop(key: str):

@@ -4,6 +4,7 @@ the file, no traceback, nothing written)."""
 
 from __future__ import annotations
 
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -48,14 +49,24 @@ SETTINGS = settings(
 )
 
 
+_NUMBER = re.compile(r"(?<![\w.])-?\d+(\.\d*)?([eE][-+]?\d+)?(?![\w.])")
+NUMBERS = ["0", "-1", "1", "0.5", "2", "1e9", "1e-9", "3.0", "100"]
+"""What a number of the file may become: often still a valid file, a different problem."""
+
+
 @st.composite
 def mutated(draw, path: Path) -> str:
-    """The text of ``path`` with one to three random edits (cut, insert, swap of lines)."""
+    """The text of ``path`` with one to three random edits (cut, insert, swap of lines, or a
+    number changed, which keeps many files valid so that they run)."""
     text = path.read_text(encoding="utf-8")
     for _ in range(draw(st.integers(1, 3))):
         at = draw(st.integers(0, len(text)))
-        kind = draw(st.sampled_from(["cut", "insert", "swap"]))
-        if kind == "cut":
+        kind = draw(st.sampled_from(["number", "cut", "insert", "swap"]))
+        numbers = list(_NUMBER.finditer(text))
+        if kind == "number" and numbers:
+            m = numbers[draw(st.integers(0, len(numbers) - 1))]
+            text = text[: m.start()] + draw(st.sampled_from(NUMBERS)) + text[m.end() :]
+        elif kind == "cut":
             text = text[:at] + text[at + draw(st.integers(1, 40)) :]
         elif kind == "insert":
             text = text[:at] + draw(st.sampled_from(SNIPPETS)) + text[at:]
@@ -135,13 +146,38 @@ def test_mutated_sweep_runs_or_is_refused(capsys, sweep_folder, text):
         assert tree(sweep_folder) == before
 
 
-@SETTINGS
-@given(text=mutated(SCHEDULE))
-def test_mutated_schedule_loads_or_is_refused(capsys, text):
-    from swashlab.design.gaintable.table import load_schedule
+def _run_tiny_schedule(path: Path, root: Path) -> dict:
+    """The schedule file at ``path`` as loaded, run at a tiny budget: its first two operating
+    points, one screened start, two IPOPT iterations, written under ``root``."""
+    from swashlab.design.gaintable.table import ScheduledStudy, load_schedule, run_schedule
 
+    scheduled = load_schedule(path)
+    data = scheduled.study.to_dict()
+    data["study"]["results"] = str(root / "out")
+    data["optimizer"] = {**data["optimizer"], "quick_starts": 1, "max_iter": 2}
+    s = scheduled.schedule
+    data["schedule"] = {"variable": s.variable, "values": list(s.values[:2])}
+    tiny = ScheduledStudy.from_dict(data, source=str(path), base_dir=root)
+    record = run_schedule(tiny, quick=True)
+    assert [r[s.variable] for r in record["rows"]] == list(s.values[:2])
+    assert tiny.table_path.is_file() and tiny.table_path.is_relative_to(root)
+    return record
+
+
+@settings(SETTINGS, max_examples=6)
+@given(text=mutated(SCHEDULE))
+def test_mutated_schedule_runs_or_is_refused(capsys, text):
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         path = root / "schedule.toml"
         path.write_text(text, encoding="utf-8")
-        _refused_or(capsys, ["table", "run", str(path)], path, root, lambda: load_schedule(path))
+        _refused_or(
+            capsys, ["table", "run", str(path)], path, root, lambda: _run_tiny_schedule(path, root)
+        )
+
+
+def test_shipped_schedule_runs_at_the_tiny_budget(tmp_path):
+    """The tiny run the property gives an accepted file works on the unmutated file."""
+    shutil.copy(SCHEDULE, tmp_path / "schedule.toml")
+    record = _run_tiny_schedule(tmp_path / "schedule.toml", tmp_path)
+    assert all(r["status"] for r in record["rows"])

@@ -152,10 +152,23 @@ def test_a_non_uniform_time_log_is_named(tmp_path, capsys):
     _refused(capsys, spec, "log.csv", "t (row 3): sampling must be uniform")
 
 
-def test_a_time_log_with_additions_is_refused(tmp_path, capsys):
+def test_a_time_log_too_short_for_its_free_parameters_is_refused_naming_them(tmp_path, capsys):
+    # two samples after the first, two free parameters (K_ls and the delay): no residual left
     log = "t_s,x_i_mm,x_p_mm\n0,0,0\n0.001,10,0\n0.002,10,1\n"
     spec = _write(tmp_path, data='log = "log.csv"', extra={"log.csv": log})
-    _refused(capsys, spec, "id.toml", "additions.candidates", "no additions")
+    _refused(capsys, spec, "layshaft_ratio, delay_s", "2 samples")
+
+
+def test_a_validation_log_sampled_otherwise_is_named(tmp_path, capsys):
+    log = "t_s,x_i_mm,x_p_mm\n" + "".join(f"{k / 1000},0,0\n" for k in range(60))
+    val = "t_s,x_i_mm,x_p_mm\n" + "".join(f"{k / 500},0,0\n" for k in range(60))
+    spec = _write(
+        tmp_path,
+        data='log = "log.csv"\nvalidation = "val.csv"',
+        extra={"log.csv": log, "val.csv": val},
+        candidates='["none"]',
+    )
+    _refused(capsys, spec, "val.csv", "t: the validation log must be sampled at 0.001 s")
 
 
 def test_the_command_line_exits_2_from_outside(tmp_path):

@@ -110,6 +110,12 @@ def test_robust_design_holds_on_every_sample_and_beats_the_nominal_worst_case(tm
         assert nominal["worst_feasible_" + key] is None
     # what robustness costs at the nominal plant is reported (and is not negative by much)
     assert record["robust"]["cost_at_nominal"] > -1e-3 * nominal["nominal_" + key]
+    # the search's time splits into its batched evaluations and its sampler's own cost per trial
+    optuna = record["optimizer_status"]["optuna"]
+    assert 0 < optuna["evaluate_seconds"] < optuna["seconds"]
+    split = optuna["evaluate_seconds"] + optuna["sampler_seconds_per_trial"] * 128
+    assert split == pytest.approx(optuna["seconds"], rel=1e-9)
+    assert optuna["evaluate_seconds_per_trial"] == pytest.approx(optuna["evaluate_seconds"] / 128)
 
 
 def test_usable_bandwidth_is_where_the_1cm_sine_reaches_the_pump_share():

@@ -157,14 +157,14 @@ def _png_ok(path: Path) -> None:
 
 def test_report_folder_has_every_file_and_valid_figures(written):
     names = {p.name for p in written.iterdir()}
-    assert names == {*REPORT_FILES, "history.png", "pareto.png"}
-    for png in ("bode.png", "history.png", "pareto.png"):
+    assert names == {*REPORT_FILES, "history.png", "pareto.png", "verification.png"}
+    for png in ("bode.png", "history.png", "pareto.png", "verification.png"):
         _png_ok(written / png)
     assert not [p for p in written.parent.iterdir() if p.name.startswith(".")]  # no temp left
     summary = json.loads((written / "summary.json").read_text())
     assert summary["records"] == ["nsga", "nsga-b", "tpe", "fixed"]
     assert summary["pareto_records"] == ["nsga", "nsga-b"]  # both fronts on one plot
-    assert summary["figures"] == ["bode.png", "history.png", "pareto.png"]
+    assert summary["figures"] == ["bode.png", "history.png", "pareto.png", "verification.png"]
     kinds = [row["kind"] for row in summary["comparison"]]
     assert kinds[:4] == ["best"] * 4 and kinds[4] == "uncontrolled" and "strategy" in kinds
 

@@ -59,25 +59,44 @@ def test_extended_optimum_dominates_the_thesis_strategies(extended):
     assert x_r["bandwidth_hz"] > max(r["bandwidth_hz"] for r in within)
 
 
-def test_ipopt_agrees_with_optuna(extended):
-    # The IPOPT polish starts from Optuna's best points: its optimum must be within 2 % of the
-    # best feasible Optuna trial, or better.
+def test_ipopt_agrees_with_the_global_phase(extended):
+    # The IPOPT polish starts from the global phase's best points (Optuna's trials; at the quick
+    # budget the batched screen): its optimum must be within 2 % of the global phase's best
+    # feasible design, or better.
     _, record = extended
     status = record["optimizer_status"]
-    history = [v for _, v in status["optuna"]["history"] if v is not None]
+    if "optuna" in status:
+        history = [v for _, v in status["optuna"]["history"] if v is not None]
+        best = max(history) if history else None
+    else:
+        best = status["global_phase"]["best_feasible"]
     ipopt = [s["bandwidth_hz"] for s in status["ipopt"]["starts"] if s["success"]]
     assert ipopt, status["ipopt"]
-    if history:
-        assert max(ipopt) >= 0.98 * max(history)
+    if best is not None:
+        assert max(ipopt) >= 0.98 * best
+
+
+def test_quick_nominal_run_screens_then_polishes_and_is_no_worse(extended):
+    # At the quick budget the nominal optuna+ipopt study runs no trials (they found nothing
+    # feasible at this budget, measured); IPOPT from the 4096-point screen reaches at least the
+    # optimum the trials-then-polish path reached before (4.0666 Hz, feasible).
+    study, record = extended
+    status = record["optimizer_status"]
+    assert "optuna" not in status
+    phase = status["global_phase"]
+    assert phase["method"] == "sobol screen" and phase["samples"] == 4096
+    assert "quick budget" in phase["reason"]
+    assert phase["seconds"] > 0 and 0 <= phase["feasible"] <= phase["samples"]
+    assert len(status["ipopt"]["starts"]) == study.optimizer.start_budget(quick=True)
+    best = record["best"]
+    assert best["feasible"], best["constraints"]
+    assert best["objectives"]["bandwidth_hz(x_R)"] >= 4.0666
 
 
 def test_same_file_and_seed_give_the_same_result(tmp_path):
-    first = run_study(
-        _in(tmp_path / "a", "max-bandwidth.toml", optimizer={"quick_trials": 128}), quick=True
-    )
-    second = run_study(
-        _in(tmp_path / "b", "max-bandwidth.toml", optimizer={"quick_trials": 128}), quick=True
-    )
+    small = {"quick_trials": 128, "quick_starts": 2}  # determinism needs no more starts
+    first = run_study(_in(tmp_path / "a", "max-bandwidth.toml", optimizer=small), quick=True)
+    second = run_study(_in(tmp_path / "b", "max-bandwidth.toml", optimizer=small), quick=True)
     assert first["best"]["variables"] == second["best"]["variables"]
     assert first["best"]["objectives"] == second["best"]["objectives"]
 

@@ -23,6 +23,7 @@ engine), :mod:`.engine` (either engine behind one call), :mod:`.constraints` (yi
 arrays), :mod:`.accumulate` (Parquet streaming), :mod:`.run` (:func:`run_sweep`),
 :mod:`.summary` (JSON/Markdown records) and :mod:`.plots`.
 
+>>> from swashlab.design.robustness.sweep import StudyError, Sweep
 >>> sweep = Sweep.from_dict({
 ...     "sweep": {"name": "demo", "samples": 64},
 ...     "design": {"kind": "2mass", "values": {"K_ls": 0.147}},
@@ -40,45 +41,7 @@ arrays), :mod:`.accumulate` (Parquet streaming), :mod:`.run` (:func:`run_sweep`)
 
 from __future__ import annotations
 
-from swashlab.design.robustness.sweep.engine import Engine, metric_columns
-from swashlab.design.robustness.sweep.evaluator import SweepEvaluator
-from swashlab.design.robustness.sweep.plots import (
-    DEFAULT_HEATMAP,
-    HISTOGRAMS,
-    check_heatmap,
-    default_heatmap,
-    heatmap_from_samples,
-    heatmap_name,
-    plot_heatmap,
-)
-from swashlab.design.robustness.sweep.run import run_sweep
-from swashlab.design.robustness.sweep.sampling import sample_unit, scale_unit
-from swashlab.design.robustness.sweep.schema import (
-    MAX_ROWS,
-    SAMPLERS,
-    DesignTable,
-    Range,
-    RangeSpec,
-    Sampler,
-    SweepFile,
-    SweepInfo,
-)
-from swashlab.design.robustness.sweep.spec import Sweep, load_sweep
-from swashlab.design.robustness.sweep.summary import (
-    SAMPLES_FILE,
-    SUMMARY_FILE,
-    SUMMARY_LABELS,
-    SUMMARY_METRICS,
-    format_value,
-    json_number,
-    load_summary,
-    matches,
-    plot_files,
-    summary_markdown,
-    summary_rows,
-    write_summary,
-)
-from swashlab.design.study.schema import StudyError
+from swashlab.design.lazy import lazy_exports
 
 __all__ = [
     "DEFAULT_HEATMAP",
@@ -118,3 +81,45 @@ __all__ = [
     "summary_rows",
     "write_summary",
 ]
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "Engine": "swashlab.design.robustness.sweep.engine",
+        "metric_columns": "swashlab.design.robustness.sweep.engine",
+        "SweepEvaluator": "swashlab.design.robustness.sweep.evaluator",
+        "DEFAULT_HEATMAP": "swashlab.design.robustness.sweep.plots",
+        "HISTOGRAMS": "swashlab.design.robustness.sweep.plots",
+        "check_heatmap": "swashlab.design.robustness.sweep.plots",
+        "default_heatmap": "swashlab.design.robustness.sweep.plots",
+        "heatmap_from_samples": "swashlab.design.robustness.sweep.plots",
+        "heatmap_name": "swashlab.design.robustness.sweep.plots",
+        "plot_heatmap": "swashlab.design.robustness.sweep.plots",
+        "run_sweep": "swashlab.design.robustness.sweep.run",
+        "sample_unit": "swashlab.design.robustness.sweep.sampling",
+        "scale_unit": "swashlab.design.robustness.sweep.sampling",
+        "MAX_ROWS": "swashlab.design.robustness.sweep.schema",
+        "SAMPLERS": "swashlab.design.robustness.sweep.schema",
+        "DesignTable": "swashlab.design.robustness.sweep.schema",
+        "Range": "swashlab.design.robustness.sweep.schema",
+        "RangeSpec": "swashlab.design.robustness.sweep.schema",
+        "Sampler": "swashlab.design.robustness.sweep.schema",
+        "SweepFile": "swashlab.design.robustness.sweep.schema",
+        "SweepInfo": "swashlab.design.robustness.sweep.schema",
+        "Sweep": "swashlab.design.robustness.sweep.spec",
+        "load_sweep": "swashlab.design.robustness.sweep.spec",
+        "SAMPLES_FILE": "swashlab.design.robustness.sweep.summary",
+        "SUMMARY_FILE": "swashlab.design.robustness.sweep.summary",
+        "SUMMARY_LABELS": "swashlab.design.robustness.sweep.summary",
+        "SUMMARY_METRICS": "swashlab.design.robustness.sweep.summary",
+        "format_value": "swashlab.design.robustness.sweep.summary",
+        "json_number": "swashlab.design.robustness.sweep.summary",
+        "load_summary": "swashlab.design.robustness.sweep.summary",
+        "matches": "swashlab.design.robustness.sweep.summary",
+        "plot_files": "swashlab.design.robustness.sweep.summary",
+        "summary_markdown": "swashlab.design.robustness.sweep.summary",
+        "summary_rows": "swashlab.design.robustness.sweep.summary",
+        "write_summary": "swashlab.design.robustness.sweep.summary",
+        "StudyError": "swashlab.design.study.schema",
+    },
+)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -22,7 +22,10 @@ from swashlab.design.robustness.sweep.channels import CHANNEL_KEYS
 from swashlab.models.plants import rotor_output
 from swashlab.models.units import M3_PER_S_TO_L_PER_MIN
 
-__all__ = ["SweepEvaluator"]
+__all__ = ["SweepEvaluator", "UsageFrequency"]
+
+UsageFrequency = np.ndarray | Callable[[dict[str, np.ndarray]], np.ndarray] | None
+"""The usage sine's frequency per row [Hz]: an array, a function of a chunk's metrics, or None."""
 
 
 class SweepEvaluator(Evaluator):
@@ -49,7 +52,6 @@ class SweepEvaluator(Evaluator):
         compile: bool = True,
     ) -> None:
         import casadi as ca
-
 
         self.design = design
         self.model = controlled_linear_model(design.kind, design.structure)
@@ -147,16 +149,34 @@ class SweepEvaluator(Evaluator):
         }
 
     @one_blas_thread
-    def evaluate(self, values: np.ndarray, *, chunk: int = 4096) -> dict[str, np.ndarray]:
-        """Metrics of every row of ``values`` (N × len(variables))."""
+    def evaluate(
+        self,
+        values: np.ndarray,
+        *,
+        chunk: int = 4096,
+        usage_frequency_hz: UsageFrequency = None,
+    ) -> dict[str, np.ndarray]:
+        """Metrics of every row of ``values`` (N × len(variables)).
+
+        ``usage_frequency_hz`` sets the pilot sine of the ``sine.*`` usage per row [Hz]: an
+        array (N,) or, as :meth:`BatchEvaluator.evaluate`'s, a function of a chunk's metrics;
+        default the constructor's fixed frequency, else each row's rotor bandwidth.
+        """
         values = np.atleast_2d(np.asarray(values, dtype=float))
+        per_row = usage_frequency_hz
+        if per_row is not None and not callable(per_row):
+            per_row = np.broadcast_to(np.asarray(per_row, dtype=float), values.shape[:1])
         self._local.fallbacks = dict.fromkeys(self.fallbacks, 0)
         parts = []
         for i in range(0, values.shape[0], chunk):
             t0 = time.perf_counter()
             mats = self.matrices(values[i : i + chunk])
             t1 = time.perf_counter()
-            parts.append(self.metrics(mats, values[i : i + chunk]))
+            if per_row is None:
+                parts.append(self.metrics(mats, values[i : i + chunk]))
+            else:
+                f_usage = per_row[i : i + chunk] if isinstance(per_row, np.ndarray) else per_row
+                parts.append(self.metrics(mats, values[i : i + chunk], usage_frequency_hz=f_usage))
             with self._lock:
                 self.seconds["matrices"] += t1 - t0
                 self.seconds["metrics"] += time.perf_counter() - t1
@@ -173,8 +193,15 @@ class SweepEvaluator(Evaluator):
         return bool(np.allclose(closed, m["A"][0], rtol=1e-12, atol=1e-12 * np.abs(ao).max()))
 
     # --- metrics ----------------------------------------------------------------------------
-    def metrics(self, m: dict[str, np.ndarray], values: np.ndarray) -> dict[str, np.ndarray]:
-        """Metrics from the matrices of :meth:`matrices` (``values``: the rows they came from)."""
+    def metrics(
+        self,
+        m: dict[str, np.ndarray],
+        values: np.ndarray,
+        *,
+        usage_frequency_hz: UsageFrequency = None,
+    ) -> dict[str, np.ndarray]:
+        """Metrics from the matrices of :meth:`matrices` (``values``: the rows they came from);
+        ``usage_frequency_hz`` as in :meth:`evaluate`, for these rows."""
         clock = [time.perf_counter()]
 
         def lap(key: str) -> None:
@@ -208,7 +235,11 @@ class SweepEvaluator(Evaluator):
             lap("phase_margin")
         if self.usage:
             f_b = out[f"{self.rotor}.bandwidth_hz"]
-            if self.usage_frequency_hz is not None:
+            if callable(usage_frequency_hz):
+                f_b = np.asarray(usage_frequency_hz(out), dtype=float)
+            elif usage_frequency_hz is not None:
+                f_b = np.asarray(usage_frequency_hz, dtype=float)
+            elif self.usage_frequency_hz is not None:
                 f_b = np.full_like(f_b, self.usage_frequency_hz)
             ok = stable & np.isfinite(f_b)
             w = 2 * np.pi * np.where(ok, f_b, 1.0)

@@ -229,12 +229,12 @@ def check_sweepable(
     """Reject constraints the sweep engines cannot evaluate, naming the file and field."""
     for i, c in enumerate(constraints):
         where = f"{field}[{i}].metric" if field == "constraints" else field
-        if c.metric != "stable" and REGISTRY.batch_key(c.metric, c.output) is None:
+        if c.metric != "stable" and REGISTRY.sweep_key(c.metric, c.output) is None:
             raise StudyError(
                 source,
                 where,
                 f"{c.label} is not available in a sweep (batched metrics only: "
-                f"{', '.join(m for m in METRICS if REGISTRY.batch_key(m, 'x_R'))})"
+                f"{', '.join(m for m in METRICS if REGISTRY.sweep_key(m, 'x_R'))})"
                 + ("; give [[constraints]] in the sweep file" if field != "constraints" else ""),
             )
         if c.metric == "sine_sca_travel_m" and not design.structure.has_sca_actuator:

@@ -92,6 +92,7 @@ def run_sweep(
     chunk: int = 4096,
     threads: int = 1,
     results_dir: Path | None = None,
+    dask: str | None = None,
 ) -> dict[str, Any]:
     """Run ``sweep``, write its samples, summary and plots; return the summary.
 
@@ -103,11 +104,36 @@ def run_sweep(
     :mod:`.checkpoint`) as soon as it and all before it are done; a run interrupted (Ctrl-C, a
     kill) and started again replays the stored chunks of the same sweep instead of evaluating
     them, and writes the same ``samples.parquet`` and summary as an uninterrupted run.
+
+    ``dask`` (``"local:N"`` or a scheduler address, :mod:`.cluster`) evaluates the chunks as
+    tasks on a Dask cluster instead of threads; this process still writes every file, in chunk
+    order, so the rows are the threaded run's. An address that does not answer is refused
+    before anything is written.
     """
     for label, value in (("chunk", chunk), ("threads", threads)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise BadInput(f"{label}: must be a positive integer, got {value!r}")
     hm = check_heatmap(sweep, heatmap) if heatmap is not None else default_heatmap(sweep)
+    if dask is None:
+        return _run(sweep, progress, hm, engine, chunk, threads, results_dir, None, None)
+    from swashlab.design.robustness.sweep import cluster
+
+    with cluster.connect(dask) as client:
+        return _run(sweep, progress, hm, engine, chunk, threads, results_dir, client, dask)
+
+
+def _run(
+    sweep: Sweep,
+    progress: bool,
+    hm: Any,
+    engine: str,
+    chunk: int,
+    threads: int,
+    results_dir: Path | None,
+    client: Any,
+    address: str | None,
+) -> dict[str, Any]:
+    """:func:`run_sweep` after its checks; ``client`` is a Dask client or None (threads)."""
     started = time.perf_counter()
     cpu_started = time.process_time()
     eng = Engine(sweep, engine)
@@ -171,7 +197,14 @@ def run_sweep(
             unit_scale=True,
         )
     try:
-        for (index, done, first, m, values), (out, fell_back) in _evaluated(items, eng, threads):
+        if client is None:
+            evaluated = _evaluated(items, eng, threads)
+        else:
+            from swashlab.design.robustness.sweep import cluster
+
+            worker_seconds: dict[str, float] = {}
+            evaluated = cluster.evaluated(client, items, sweep, engine, worker_seconds)
+        for (index, done, first, m, values), (out, fell_back) in evaluated:
             meets = acc.add(done, first, m, values, out)
             t = time.perf_counter()
             parts.write(
@@ -189,6 +222,8 @@ def run_sweep(
     finally:
         if bar is not None:
             bar.close()
+    if client is not None:
+        eng.seconds = worker_seconds
     t = time.perf_counter()
     parts.assemble(out_dir / SAMPLES_FILE, schema, total)
     write_seconds += time.perf_counter() - t
@@ -254,7 +289,8 @@ def run_sweep(
             "compiled_matrices": eng.compiled,
             "compiled_reason": eng.reason,
             "chunk": chunk,
-            "threads": threads,
+            "threads": threads if client is None else None,
+            "dask": None if client is None else cluster.describe(client, address),
             "fallback_samples": (
                 {k: fallbacks.get(k, 0) for k in eng.fast.fallbacks} if engine == "fast" else None
             ),

@@ -1,0 +1,630 @@
+"""Compiled inner loops of the modal metrics: the same arithmetic as numpy, per grid point.
+
+The certified bracketing of :mod:`.batch_metrics` and :mod:`.modal` evaluates sums over the
+modes, ``F(x) = d² + Re Σ c_k/(x − μ_k)`` with two derivatives, the phase-margin function
+``h(x)`` with one, and the bounds ``Σ |c_k|/dist(μ_k, [a, b])^(2j)``, on (samples × points)
+arrays. numpy loops over the ~9 modes with whole-array temporaries and is memory-bound (after
+``eig`` these loops were most of the sweep's time); here each point keeps its sums in registers.
+
+Each kernel performs exactly the numpy operations, in the same order, in IEEE double precision
+(built with ``-ffp-contract=off``: no fused multiply-add; only + − × ÷ and √, all correctly
+rounded), so the compiled and the numpy results are bit-identical — tests/analysis/test_kernels.py
+checks that on random and on real closed-loop inputs. Without a C compiler (or with
+``SWASHLAB_NO_COMPILE=1``) :data:`available` is False and the callers keep their numpy loops.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "MAX_TERMS",
+    "available",
+    "certify_fm",
+    "certify_h",
+    "enabled",
+    "eval_points",
+    "g_neg",
+    "h_points",
+    "interval_even_sums",
+    "reason",
+]
+
+_F = NDArray[np.float64]
+_C = NDArray[np.complex128]
+
+_CODE = r"""
+#include <math.h>
+typedef long long ll;
+
+#define TILE 64
+
+/* np.maximum: nan-propagating (branch-free, so that loops over points vectorise) */
+static inline double vmax(double x, double y) { return (x >= y || x != x) ? x : y; }
+
+/* batch_metrics._eval_points: F, F', F'' at x (K, M); mu, c (K, m) complex interleaved.
+   Loop order: per row, modes outside, points inside (each point's sums keep numpy's order). */
+int sw_eval_points(ll K, ll M, ll m, const ll* rows, const double* x, const double* mu,
+                   const double* c, const double* d2, double* restrict F, double* restrict F1,
+                   double* restrict F2) {
+  for (ll i = 0; i < K; ++i) {
+    const ll r = rows ? rows[i] : i;
+    const double* mi = mu + 2 * r * m;
+    const double* ci = c + 2 * r * m;
+    const double* restrict xi = x + i * M;
+    double* restrict f = F + i * M;
+    double* restrict f1 = F1 + i * M;
+    double* restrict f2 = F2 + i * M;
+    for (ll j = 0; j < M; ++j) { f[j] = d2[r]; f1[j] = 0.0; f2[j] = 0.0; }
+    for (ll k = 0; k < m; ++k) {
+      const double mur = mi[2 * k], mui = mi[2 * k + 1];
+      const double q2 = mui * mui;
+      const double al = ci[2 * k];
+      const double bq = ci[2 * k + 1] * mui;
+      const double alq2 = al * q2;
+      for (ll j = 0; j < M; ++j) {
+        const double u = xi[j] - mur;
+        const double u2 = u * u;
+        const double inv = 1.0 / (u2 + q2);
+        const double au = al * u;
+        f[j] += (au - bq) * inv;
+        const double inv2 = inv * inv;
+        f1[j] -= (u * (au - 2.0 * bq) - alq2) * inv2;
+        f2[j] += ((2.0 * inv2) * inv) * (u2 * (au - 3.0 * bq) - q2 * (3.0 * au - bq));
+      }
+    }
+  }
+  return 0;
+}
+
+/* the even sums Σ|c_k|/d_k^2, ^4 (, ^6) of one row's intervals [a_j, b_j], j < n <= TILE */
+static void even_tile(ll m, const double* mi, const double* ai, ll n, const double* restrict av,
+                      const double* restrict bv, int nsum, double* restrict s0,
+                      double* restrict s1, double* restrict s2) {
+  for (ll j = 0; j < n; ++j) { s0[j] = 0.0; s1[j] = 0.0; s2[j] = 0.0; }
+  for (ll k = 0; k < m; ++k) {
+    const double p = mi[2 * k], q = mi[2 * k + 1], w = ai[k];
+    const double q2 = q * q;
+    if (nsum > 2) {
+      for (ll j = 0; j < n; ++j) {
+        double dx = vmax(vmax(av[j] - p, p - bv[j]), 0.0);
+        dx = dx * dx;
+        dx = dx + q2;
+        const double inv = 1.0 / dx;
+        double t = w * inv;
+        s0[j] += t;
+        t *= inv;
+        s1[j] += t;
+        t *= inv;
+        s2[j] += t;
+      }
+    } else {
+      for (ll j = 0; j < n; ++j) {
+        double dx = vmax(vmax(av[j] - p, p - bv[j]), 0.0);
+        dx = dx * dx;
+        dx = dx + q2;
+        const double inv = 1.0 / dx;
+        double t = w * inv;
+        s0[j] += t;
+        t *= inv;
+        s1[j] += t;
+      }
+    }
+  }
+}
+
+/* modal.interval_sums: the even sums S_2, S_4 (, S_6) on intervals [a, b] (K, M) */
+int sw_even_sums(ll K, ll M, ll m, const ll* rows, ll nsum, const double* a, const double* b,
+                 const double* mu, const double* absc, double* out) {
+  const ll KM = K * M;
+  double s0[TILE], s1[TILE], s2[TILE];
+  for (ll i = 0; i < K; ++i) {
+    const ll r = rows ? rows[i] : i;
+    for (ll j0 = 0; j0 < M; j0 += TILE) {
+      const ll n = M - j0 < TILE ? M - j0 : TILE;
+      const ll o = i * M + j0;
+      even_tile(m, mu + 2 * r * m, absc + r * m, n, a + o, b + o, (int)nsum, s0, s1, s2);
+      for (ll j = 0; j < n; ++j) {
+        out[o + j] = s0[j];
+        if (nsum > 1) out[KM + o + j] = s1[j];
+        if (nsum > 2) out[2 * KM + o + j] = s2[j];
+      }
+    }
+  }
+  return 0;
+}
+
+/* numpy's pairwise summation of n contiguous doubles (np.add.reduce's order) */
+static double np_sum(const double* a, ll n) {
+  if (n < 8) {
+    double res = 0.0;
+    for (ll i = 0; i < n; ++i) res += a[i];
+    return res;
+  }
+  if (n <= 128) {
+    double r[8];
+    ll i;
+    for (i = 0; i < 8; ++i) r[i] = a[i];
+    for (i = 8; i < n - (n % 8); i += 8)
+      for (ll j = 0; j < 8; ++j) r[j] += a[i + j];
+    double res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+    for (; i < n; ++i) res += a[i];
+    return res;
+  }
+  ll n2 = n / 2;
+  n2 -= n2 % 8;
+  return np_sum(a, n2) + np_sum(a + n2, n - n2);
+}
+
+/* modal._h (the one-point branch, sums over the terms as numpy does): h, dh/dx at x (K,) */
+int sw_h_single(ll K, ll m, const ll* rows, const double* x, const double* mu, const double* c,
+                const double* e, double* h, double* dh) {
+  double th[256], td[256];
+  if (m > 256) return 1;
+  for (ll i = 0; i < K; ++i) {
+    const ll r = rows ? rows[i] : i;
+    const double* mi = mu + 2 * r * m;
+    const double* ci = c + 2 * r * m;
+    for (ll k = 0; k < m; ++k) {
+      const double mur = mi[2 * k], mui = mi[2 * k + 1];
+      const double cr = ci[2 * k], cim = ci[2 * k + 1];
+      const double u = x[i] - mur;
+      const double inv = 1.0 / (u * u + mui * mui);
+      th[k] = (cr * u - cim * mui) * inv;
+      td[k] = (cr * (u * u - mui * mui) - ((2.0 * cim) * u) * mui) * (inv * inv);
+    }
+    h[i] = e[r] + np_sum(th, m);
+    dh[i] = -np_sum(td, m);
+  }
+  return 0;
+}
+
+static inline double vmin(double x, double y) {
+  if (x != x) return x;
+  if (y != y) return y;
+  return x <= y ? x : y;
+}
+
+/* modal.interval_sums for a tile of one row's intervals: S[p][j] = S_p, p = 1 … 2 nsum */
+static void sums_tile(ll m, const double* mi, const double* ai, double sum_absc, ll n,
+                      const double* av, const double* bv, int nsum, int exact_tail,
+                      double S[7][TILE]) {
+  even_tile(m, mi, ai, n, av, bv, nsum, S[2], S[4], S[6]);
+  for (ll j = 0; j < n; ++j) {
+    S[1][j] = sqrt(sum_absc * S[2][j]);
+    S[3][j] = sqrt(S[2][j] * S[4][j]);
+    if (nsum > 2) S[5][j] = sqrt(S[4][j] * S[6][j]);
+  }
+  if (!exact_tail) return;
+  for (ll j = 0; j < n; ++j) {
+    if (!isinf(bv[j])) continue;
+    double tt[256];
+    for (ll k = 0; k < m; ++k) {
+      const double gap = vmax(av[j] - mi[2 * k], 0.0);
+      const double q = mi[2 * k + 1];
+      tt[k] = ai[k] / sqrt(gap * gap + q * q);
+    }
+    S[1][j] = np_sum(tt, m);
+  }
+}
+
+/* batch_metrics._certify, fused with its interval_sums(highest=6, exact_tail=True) */
+int sw_certify_fm(ll K, ll M, ll m, const ll* rows, const double* a, const double* b,
+                  const double* Fa, const double* F1a, const double* F2a, const double* Fb,
+                  const double* F1b,
+                  const double* F2b, const double* mu, const double* absc, const double* d2,
+                  const double* L2, const unsigned char* zero_dc, const double* xpm,
+                  double slack, double tiny_rel, unsigned char* cross_ok,
+                  unsigned char* peak_ok, unsigned char* is_cross, unsigned char* has_max,
+                  double* upper, double* fmax_out) {
+  if (m > 256) return 1;
+  for (ll i = 0; i < K; ++i) {
+    const ll r = rows ? rows[i] : i;
+    const double* mi = mu + 2 * r * m;
+    const double* ai = absc + r * m;
+    const double sum_absc = np_sum(ai, m);
+    double S[7][TILE];
+    for (ll j0 = 0; j0 < M; j0 += TILE) {
+    const ll nt = M - j0 < TILE ? M - j0 : TILE;
+    sums_tile(m, mi, ai, sum_absc, nt, a + i * M + j0, b + i * M + j0, 3, 1, S);
+    for (ll jj = 0; jj < nt; ++jj) {
+      const ll o = i * M + j0 + jj;
+      const double av = a[o], bv = b[o];
+      const int finite = isfinite(bv);
+      const double h2 = finite ? 0.25 * ((bv - av) * (bv - av)) : 0.0;
+      const double slack0 = slack * (d2[r] + S[1][jj]);
+      const double E0 = finite ? h2 * S[3][jj] + slack0 : INFINITY;
+      const double E1 = finite ? (3.0 * h2) * S[4][jj] + slack * S[2][jj] : INFINITY;
+      const double E2 = finite ? (12.0 * h2) * S[5][jj] + slack * S[3][jj] : INFINITY;
+      const double sA = Fa[o] - L2[r], sB = Fb[o] - L2[r];
+      const int nocross = ((sA * sB > 0.0) && (vmin(fabs(sA), fabs(sB)) > E0)) ||
+                          (fabs(L2[r] - d2[r]) > S[1][jj] + slack0);
+      const int mono = (F1a[o] * F1b[o] > 0.0) && (vmin(fabs(F1a[o]), fabs(F1b[o])) > E1);
+      const int single = (F2a[o] * F2b[o] > 0.0) && (vmin(fabs(F2a[o]), fabs(F2b[o])) > E2);
+      const double fm = vmax(Fa[o], Fb[o]);
+      const double up = vmin(fm + E0, d2[r] + S[1][jj] + slack0);
+      const int tiny = (fabs(Fb[o] - Fa[o]) + 2.0 * E0) <= tiny_rel * fabs(fm);
+      const int above = av >= xpm[r];
+      const int zd = zero_dc[r] != 0;
+      peak_ok[o] = mono || single || tiny || above;
+      cross_ok[o] = nocross || mono || zd;
+      is_cross[o] = (sA * sB <= 0.0) && (sA != sB) && !zd;
+      has_max[o] = (F1a[o] > 0.0) && (F1b[o] <= 0.0) && !above && !tiny;
+      upper[o] = up;
+      fmax_out[o] = fm;
+    }
+    }
+  }
+  return 0;
+}
+
+/* modal._certify (the gain crossovers), fused with its interval_sums(highest=4) */
+int sw_certify_h(ll K, ll M, ll m, const ll* rows, const double* a, const double* b,
+                 const double* ha, const double* hb, const double* da, const double* db,
+                 const double* mu,
+                 const double* absc, const double* e, double slack, unsigned char* none_out,
+                 unsigned char* one_out) {
+  for (ll i = 0; i < K; ++i) {
+    const ll r = rows ? rows[i] : i;
+    const double* mi = mu + 2 * r * m;
+    const double* ai = absc + r * m;
+    const double sum_absc = np_sum(ai, m);
+    const double ae = fabs(e[r]);
+    double S[7][TILE];
+    for (ll j0 = 0; j0 < M; j0 += TILE) {
+    const ll nt = M - j0 < TILE ? M - j0 : TILE;
+    sums_tile(m, mi, ai, sum_absc, nt, a + i * M + j0, b + i * M + j0, 2, 0, S);
+    for (ll jj = 0; jj < nt; ++jj) {
+      const ll o = i * M + j0 + jj;
+      const double av = a[o], bv = b[o];
+      const int finite = isfinite(bv);
+      const double hw = finite ? 0.5 * (bv - av) : 0.0;
+      const double slack0 = slack * (ae + S[1][jj]);
+      const double e0 = (hw * hw) * S[3][jj] + slack0;
+      const double e1 = ((3.0 * hw) * hw) * S[4][jj] + slack * S[2][jj];
+      const double hA = ha[o], hB = hb[o], dA = da[o], dB = db[o];
+      const int same = (hA > 0) == (hB > 0);
+      const int none = same && (vmin(fabs(hA), fabs(hB)) > e0) && (hA != 0) && (hB != 0);
+      const int one = (hA * hB < 0) && ((dA > 0) == (dB > 0)) && (vmin(fabs(dA), fabs(dB)) > e1);
+      const int tail = !finite && (ae > S[1][jj] + slack0) && ((hA > 0) == (e[r] > 0));
+      none_out[o] = finite ? none : tail;
+      one_out[o] = finite ? one : 0;
+    }
+    }
+  }
+  return 0;
+}
+
+/* modal._h (the many-point branch): h and dh/dx at x (K, M) */
+int sw_h_points(ll K, ll M, ll m, const ll* rows, const double* x, const double* mu,
+                const double* c, const double* e, double* restrict h, double* restrict dh) {
+  for (ll i = 0; i < K; ++i) {
+    const ll r = rows ? rows[i] : i;
+    const double* mi = mu + 2 * r * m;
+    const double* ci = c + 2 * r * m;
+    const double* restrict xi = x + i * M;
+    double* restrict hi = h + i * M;
+    double* restrict di = dh + i * M;
+    for (ll j = 0; j < M; ++j) { hi[j] = e[r]; di[j] = 0.0; }
+    for (ll k = 0; k < m; ++k) {
+      const double mur = mi[2 * k], q = mi[2 * k + 1];
+      const double al = ci[2 * k], bq = ci[2 * k + 1] * q;
+      const double alqq = (al * q) * q, bq2 = 2.0 * bq, q2 = q * q;
+      for (ll j = 0; j < M; ++j) {
+        const double u = xi[j] - mur;
+        const double u2 = u * u;
+        const double inv = 1.0 / (u2 + q2);
+        const double au = al * u;
+        hi[j] += (au - bq) * inv;
+        di[j] -= ((au * u - alqq) - bq2 * u) * (inv * inv);
+      }
+    }
+  }
+  return 0;
+}
+
+/* numpy's complex division (Smith's method, as CDOUBLE_divide) */
+static inline void cdiv(double ar, double ai, double br, double bi, double* qr, double* qi) {
+  const double bra = fabs(br), bia = fabs(bi);
+  if (bra >= bia) {
+    if (bra == 0 && bia == 0) { *qr = ar / bra; *qi = ai / bra; return; }
+    const double rat = bi / br, scl = 1.0 / (br + bi * rat);
+    *qr = (ar + ai * rat) * scl;
+    *qi = (ai - ar * rat) * scl;
+  } else {
+    const double rat = br / bi, scl = 1.0 / (bi + br * rat);
+    *qr = (ar * rat + ai) * scl;
+    *qi = (ai * rat - ar) * scl;
+  }
+}
+
+/* numpy's pairwise sum of n complex numbers (interleaved), as CDOUBLE_pairwise_sum */
+static void np_csum(const double* a, ll n2, double* rr, double* ri) {
+  /* n2: number of doubles (2 × complex count) */
+  if (n2 < 8) {
+    double sr = -0.0, si = -0.0;
+    for (ll i = 0; i < n2; i += 2) { sr += a[i]; si += a[i + 1]; }
+    *rr = sr; *ri = si;
+    return;
+  }
+  if (n2 <= 128) {
+    double r[8];
+    ll i;
+    for (i = 0; i < 8; ++i) r[i] = a[i];
+    for (i = 8; i < n2 - (n2 % 8); i += 8)
+      for (ll j = 0; j < 8; ++j) r[j] += a[i + j];
+    double sr = (r[0] + r[2]) + (r[4] + r[6]);
+    double si = (r[1] + r[3]) + (r[5] + r[7]);
+    for (; i < n2; i += 2) { sr += a[i]; si += a[i + 1]; }
+    *rr = sr; *ri = si;
+    return;
+  }
+  ll h = n2 / 2;
+  h -= h % 8;
+  double r1, i1, r2, i2;
+  np_csum(a, h, &r1, &i1);
+  np_csum(a + h, n2 - h, &r2, &i2);
+  *rr = r1 + r2; *ri = i1 + i2;
+}
+
+/* certified_fast_path's G(−λ_k) = D + Σ_l r_l/(−λ_k − λ_l): lk (K, m), lam, r (K, n) */
+int sw_g_neg(ll K, ll m, ll n, const double* lk, const double* lam, const double* r,
+             const double* D, double* out) {
+  double t[512];
+  if (n > 256) return 1;
+  for (ll i = 0; i < K; ++i) {
+    const double* li = lam + 2 * i * n;
+    const double* ri = r + 2 * i * n;
+    for (ll k = 0; k < m; ++k) {
+      const double nr = -lk[2 * (i * m + k)], ni = -lk[2 * (i * m + k) + 1];
+      for (ll l = 0; l < n; ++l)
+        cdiv(ri[2 * l], ri[2 * l + 1], nr - li[2 * l], ni - li[2 * l + 1], &t[2 * l],
+             &t[2 * l + 1]);
+      double sr, si;
+      np_csum(t, 2 * n, &sr, &si);
+      out[2 * (i * m + k)] = D[i] + sr;
+      out[2 * (i * m + k) + 1] = 0.0 + si;
+    }
+  }
+  return 0;
+}
+"""
+
+_FLAGS = ("-O3", "-fPIC", "-shared", "-ffp-contract=off", "-fno-math-errno")
+MAX_TERMS = 256  # sw_h_single's buffer
+_lock = threading.Lock()
+_state: dict[str, object] = {}
+_UNSET = object()
+
+
+def _library() -> ctypes.CDLL | None:
+    """The kernels' library, built and loaded once (None without a compiler or when off)."""
+    if not _state.get("on", True):
+        return None
+    lib = _state.get("lib", _UNSET)
+    if lib is not _UNSET:
+        return lib  # type: ignore[return-value]
+    with _lock:
+        if "lib" not in _state:
+            from swashlab.design.analysis.compiled import load_library
+
+            lib, why = load_library(_CODE, "swashlab_kernels", _FLAGS)
+            if lib is not None:
+                p = ctypes.c_void_p
+                ll = ctypes.c_longlong
+                d = ctypes.c_double
+                for name, args in (
+                    ("sw_eval_points", [ll, ll, ll, p, p, p, p, p, p, p, p]),
+                    ("sw_even_sums", [ll, ll, ll, p, ll, p, p, p, p, p]),
+                    ("sw_h_points", [ll, ll, ll, p, p, p, p, p, p, p]),
+                    ("sw_h_single", [ll, ll, p, p, p, p, p, p, p]),
+                    ("sw_certify_fm", [ll, ll, ll, p, *[p] * 14, d, d, *[p] * 6]),
+                    ("sw_certify_h", [ll, ll, ll, p, *[p] * 9, d, p, p]),
+                    ("sw_g_neg", [ll, ll, ll, p, p, p, p, p]),
+                ):
+                    fn = getattr(lib, name)
+                    fn.argtypes, fn.restype = args, ctypes.c_int
+            _state["reason"] = why
+            _state["lib"] = lib
+    return _state["lib"]  # type: ignore[return-value]
+
+
+def available() -> bool:
+    """Whether the compiled kernels are in use (else the callers' numpy loops)."""
+    return _library() is not None
+
+
+def reason() -> str:
+    """Why the kernels are not in use ("" when they are)."""
+    if not _state.get("on", True):
+        return "switched off (kernels.enabled(False))"
+    _library()
+    return str(_state["reason"])
+
+
+@contextmanager
+def enabled(on: bool) -> Iterator[None]:
+    """Switch the kernels on or off inside a ``with`` block (the numpy paths when off).
+
+    For comparisons and tests; process-wide, so not for use while other threads evaluate.
+    """
+    before = _state.get("on", True)
+    _state["on"] = bool(on)
+    try:
+        yield
+    finally:
+        _state["on"] = before
+
+
+def _ptr(a: np.ndarray | None) -> int | None:
+    return None if a is None else a.ctypes.data
+
+
+def _real(a: np.ndarray) -> _F:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _cplx(a: np.ndarray) -> _C:
+    return np.ascontiguousarray(a, dtype=np.complex128)
+
+
+def _rows(rows: NDArray[np.intp] | None, n_models: int, K: int) -> NDArray[np.int64] | None:
+    """Row indices into the per-model arrays (``None``: row i is model i)."""
+    if rows is None:
+        if n_models != K:
+            raise ValueError(f"{K} rows for {n_models} models: pass rows")
+        return None
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
+    if rows.shape != (K,) or (K and (rows.min() < 0 or rows.max() >= n_models)):
+        raise ValueError("rows: one index per row, within the models")
+    return rows
+
+
+def eval_points(
+    x: _F, mu: _C, c: _C, d2: _F, rows: NDArray[np.intp] | None = None
+) -> tuple[_F, _F, _F]:
+    """``batch_metrics._eval_points`` compiled: F, dF/dx, d²F/dx² at ``x`` (K, M).
+
+    Row i of ``x`` uses model ``rows[i]`` of ``mu, c, d2`` (default: model i).
+    """
+    lib = _library()
+    assert lib is not None
+    x, mu, c, d2 = _real(x), _cplx(mu), _cplx(c), _real(d2)
+    K, M = x.shape
+    r = _rows(rows, mu.shape[0], K)
+    F, F1, F2 = (np.empty((K, M)) for _ in range(3))
+    lib.sw_eval_points(K, M, mu.shape[1], *map(_ptr, (r, x, mu, c, d2, F, F1, F2)))
+    return F, F1, F2
+
+
+def interval_even_sums(a: _F, b: _F, mu: _C, absc: _F, count: int) -> list[_F]:
+    """The ``count`` (2 or 3) even sums ``Σ |c_k|/dist(μ_k, [a, b])^(2j)`` of ``interval_sums``."""
+    lib = _library()
+    assert lib is not None
+    a, b = np.broadcast_arrays(_real(a), _real(b))
+    a, b, mu, absc = _real(a), _real(b), _cplx(mu), _real(absc)
+    K, M = a.shape
+    out = np.empty((count, K, M))
+    lib.sw_even_sums(
+        K,
+        M,
+        mu.shape[1],
+        _ptr(_rows(None, mu.shape[0], K)),
+        count,
+        *map(_ptr, (a, b, mu, absc, out)),
+    )
+    return list(out)
+
+
+def h_points(x: _F, mu: _C, c: _C, e: _F, rows: NDArray[np.intp] | None = None) -> tuple[_F, _F]:
+    """``modal._h`` compiled: h and dh/dx at ``x`` (K, M), each branch in its own order."""
+    lib = _library()
+    assert lib is not None
+    x, mu, c, e = _real(x), _cplx(mu), _cplx(c), _real(e)
+    K, M = x.shape
+    r = _rows(rows, mu.shape[0], K)
+    h, dh = np.empty((K, M)), np.empty((K, M))
+    if M == 1:
+        if mu.shape[1] > MAX_TERMS:
+            raise ValueError(f"h_points: at most {MAX_TERMS} terms at one point per row")
+        lib.sw_h_single(K, mu.shape[1], *map(_ptr, (r, x, mu, c, e, h, dh)))
+    else:
+        lib.sw_h_points(K, M, mu.shape[1], *map(_ptr, (r, x, mu, c, e, h, dh)))
+    return h, dh
+
+
+def certify_fm(
+    ends: tuple[_F, ...],
+    mu: _C,
+    absc: _F,
+    d2: _F,
+    L2: _F,
+    zero_dc: NDArray[np.bool_],
+    x_peak_max: _F,
+    slack: float,
+    tiny_rel: float,
+    rows: NDArray[np.intp] | None = None,
+) -> tuple[NDArray, ...]:
+    """``batch_metrics._certify`` compiled; row i of ``ends`` uses model ``rows[i]``."""
+    lib = _library()
+    assert lib is not None
+    a = _real(ends[0])
+    K, M = a.shape
+    cols = [_real(np.broadcast_to(v, (K, M))) for v in ends]
+    mu, absc = _cplx(mu), _real(absc)
+    if mu.shape[1] > MAX_TERMS:
+        raise ValueError(f"certify_fm: at most {MAX_TERMS} terms per row")
+    r = _rows(rows, mu.shape[0], K)
+    per_model = [_real(v) for v in (d2, L2)]
+    zd = np.ascontiguousarray(zero_dc, dtype=np.uint8)
+    flags = np.empty((4, K, M), dtype=np.uint8)
+    upper, fmax = np.empty((K, M)), np.empty((K, M))
+    lib.sw_certify_fm(
+        K,
+        M,
+        mu.shape[1],
+        *map(_ptr, (r, *cols, mu, absc, *per_model, zd, _real(x_peak_max))),
+        slack,
+        tiny_rel,
+        *(_ptr(f) for f in flags),
+        _ptr(upper),
+        _ptr(fmax),
+    )
+    cross_ok, peak_ok, is_cross, has_max = flags.view(np.bool_)
+    return cross_ok, peak_ok, is_cross, has_max, upper, fmax
+
+
+def certify_h(
+    a: _F,
+    b: _F,
+    ha: _F,
+    hb: _F,
+    da: _F,
+    db: _F,
+    mu: _C,
+    absc: _F,
+    e: _F,
+    slack: float,
+    rows: NDArray[np.intp] | None = None,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """``modal._certify`` compiled: (no crossing, exactly one crossing) on intervals (K, M)."""
+    lib = _library()
+    assert lib is not None
+    a = _real(a)
+    K, M = a.shape
+    cols = [_real(np.broadcast_to(v, (K, M))) for v in (a, b, ha, hb, da, db)]
+    mu, absc = _cplx(mu), _real(absc)
+    if mu.shape[1] > MAX_TERMS:
+        raise ValueError(f"certify_h: at most {MAX_TERMS} terms per row")
+    r = _rows(rows, mu.shape[0], K)
+    flags = np.empty((2, K, M), dtype=np.uint8)
+    lib.sw_certify_h(
+        K,
+        M,
+        mu.shape[1],
+        *map(_ptr, (r, *cols, mu, absc, _real(e))),
+        slack,
+        _ptr(flags[0]),
+        _ptr(flags[1]),
+    )
+    none, one = flags.view(np.bool_)
+    return none, one
+
+
+def g_neg(lam_k: _C, lam: _C, r: _C, D: _F) -> _C:
+    """``D + Σ_l r_l/(−λ_k − λ_l)`` per row (K, m) of ``certified_fast_path``, numpy's order."""
+    lib = _library()
+    assert lib is not None
+    lam_k, lam, r, D = _cplx(lam_k), _cplx(lam), _cplx(r), _real(D)
+    K, m = lam_k.shape
+    if lam.shape[1] > MAX_TERMS:
+        raise ValueError(f"g_neg: at most {MAX_TERMS} poles per row")
+    out = np.empty((K, m), dtype=np.complex128)
+    lib.sw_g_neg(K, m, lam.shape[1], *map(_ptr, (lam_k, lam, r, D, out)))
+    return out

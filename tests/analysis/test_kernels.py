@@ -1,0 +1,129 @@
+"""The compiled modal kernels give bit-identical numbers to the numpy loops they replace.
+
+Reference: each caller's own numpy path (``kernels.enabled(False)``), on random inputs spanning
+many magnitudes and on real 3-mass closed loops through the sweep's fast engine and
+:func:`~swashlab.design.analysis.batch_metrics.batch_frequency_metrics`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from swashlab.design.analysis import batch_metrics, kernels, modal
+from swashlab.design.analysis.batch import BatchEvaluator
+from swashlab.design.analysis.evaluation import Design
+from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
+from swashlab.design.robustness.sweep import SweepEvaluator
+from swashlab.models import thesis
+
+pytestmark = pytest.mark.skipif(not kernels.available(), reason=kernels.reason() or "on")
+
+
+def _random(seed: int, K: int = 64, M: int = 70, m: int = 9):
+    rng = np.random.default_rng(seed)
+    scale = 10.0 ** rng.uniform(-2, 5, size=(K, 1))
+    mu = (rng.normal(size=(K, m)) + 1j * rng.normal(size=(K, m))) * scale**2
+    mu[:, -1] = -1.0 + 0.0j  # a padding term
+    c = rng.normal(size=(K, m)) + 1j * rng.normal(size=(K, m))
+    c[:, -1] = 0.0
+    x = np.sort(np.abs(rng.normal(size=(K, M))) * scale**2, axis=1)
+    x[:, 0] = 0.0
+    b = np.concatenate([x[:, 1:], np.full((K, 1), np.inf)], axis=1)  # with tails
+    return rng, mu, c, x, b
+
+
+def _equal(a, b) -> bool:
+    return all(np.array_equal(u, v, equal_nan=True) for u, v in zip(a, b, strict=True))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_point_kernels_are_bit_identical(seed: int) -> None:
+    rng, mu, c, x, b = _random(seed)
+    d2 = rng.random(x.shape[0])
+    rows = rng.integers(0, x.shape[0], size=200)
+    with kernels.enabled(False):
+        assert not kernels.available()
+        ref = [
+            batch_metrics._eval_points(x, mu, c, d2),
+            modal._h(x, mu, c, d2),
+            modal._h(x[:, 3:4].copy(), mu, c, d2),  # the one-point branch: numpy's sum order
+            modal._h(x[rows, 5:6], mu[rows], c[rows], d2[rows]),
+            modal.interval_sums(x, b, mu, np.abs(c), highest=6, exact_tail=True),
+            modal.interval_sums(x, b, mu, np.abs(c)),
+        ]
+    new = [
+        batch_metrics._eval_points(x, mu, c, d2),
+        modal._h(x, mu, c, d2),
+        modal._h(x[:, 3:4].copy(), mu, c, d2),
+        kernels.h_points(x[rows, 5:6], mu, c, d2, rows=rows),
+        modal.interval_sums(x, b, mu, np.abs(c), highest=6, exact_tail=True),
+        modal.interval_sums(x, b, mu, np.abs(c)),
+    ]
+    for r, n in zip(ref, new, strict=True):
+        assert _equal(r, n)
+
+
+def test_g_neg_matches_numpy_complex_division_and_sum() -> None:
+    rng = np.random.default_rng(3)
+    for n in (3, 7, 13, 40, 140):  # pairwise summation's branches
+        lam = (rng.normal(size=(50, n)) + 1j * rng.normal(size=(50, n))) * 100.0
+        r = rng.normal(size=(50, n)) + 1j * rng.normal(size=(50, n))
+        D = rng.normal(size=50)
+        lk = lam[:, :4]
+        ref = D[:, None] + np.sum(r[:, None, :] / (-lk[:, :, None] - lam[:, None, :]), axis=2)
+        assert np.array_equal(kernels.g_neg(lk, lam, r, D), ref)
+
+
+def test_sweep_engine_and_batch_metrics_unchanged_bit_for_bit() -> None:
+    """Real 3-mass closed loops: every metric of the fast engine equal with and without."""
+    design = Design(
+        "3mass",
+        thesis(),
+        ControllerStructure(sca="PI", feedback_actuator="servo"),
+        ControllerParameters.default(sca_kp=1.0, sca_ki=10.0),
+    )
+    variables = ("layshaft_ratio", "sca_kp", "blade_mass", "blade_stiffness")
+    rng = np.random.default_rng(7)
+    values = rng.uniform([0.08, 0.3, 6.0, 2e5], [0.3, 2.5, 14.0, 8e5], size=(300, 4))
+    ev = SweepEvaluator(design, variables, channels=("x_p", "x_R"), phase=("x_R",))
+    new = ev.evaluate(values)
+    m = ev.matrices(values)
+    row = ev.rows["x_R"]
+    fm_new = batch_metrics.batch_frequency_metrics(m["A"], m["b"], m["C"][:, row], m["d"][:, row])
+    with kernels.enabled(False):
+        ref = ev.evaluate(values)
+        fm_ref = batch_metrics.batch_frequency_metrics(
+            m["A"], m["b"], m["C"][:, row], m["d"][:, row]
+        )
+    assert new.keys() == ref.keys()
+    for key in ref:
+        assert np.array_equal(new[key], ref[key], equal_nan=True), key
+    assert np.isfinite(new["phase_margin_deg"]).sum() > 250  # the crossovers were exercised
+    assert np.isfinite(new["x_R.bandwidth_hz"]).sum() > 250
+    for field in ("bandwidth_hz", "upper_bandwidth_hz", "peak_db", "peak_hz", "dc_gain"):
+        assert np.array_equal(getattr(fm_new, field), getattr(fm_ref, field), equal_nan=True)
+
+
+def test_batch_evaluator_unchanged_bit_for_bit() -> None:
+    """The optimisers' evaluator (its own matrices and residues) through the same kernels."""
+    design_kind, structure = "3mass", ControllerStructure(sca="PI", feedback_actuator="servo")
+    variables = ("layshaft_ratio", "sca_kp", "sca_ki")
+    batch = BatchEvaluator(
+        design_kind, structure, thesis(), ControllerParameters.default(), variables
+    )
+    values = np.random.default_rng(8).uniform([0.08, 0.3, 1.0], [0.3, 2.5, 20.0], size=(60, 3))
+    new = batch.evaluate(values)
+    with kernels.enabled(False):
+        ref = batch.evaluate(values)
+    for key in ref:
+        assert np.array_equal(new[key], ref[key], equal_nan=True), key
+    assert np.isfinite(new["phase_margin_deg"]).sum() > 40
+
+
+def test_rows_are_validated() -> None:
+    _, mu, c, x, _ = _random(0, K=4, M=3)
+    with pytest.raises(ValueError, match="rows"):
+        kernels.eval_points(x, mu, c, np.ones(4), rows=np.array([0, 1, 2, 9]))
+    with pytest.raises(ValueError, match="pass rows"):
+        kernels.eval_points(x[:2], mu, c, np.ones(4))

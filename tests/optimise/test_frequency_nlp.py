@@ -1,0 +1,96 @@
+"""The numpy bandwidth NLP against the MX formulation it replaces: values and exact Jacobian."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from swashlab.design.analysis.symbolic import SymbolicDesign
+from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
+from swashlab.design.optimise import ipopt
+from swashlab.design.optimise.frequency_nlp import matrix_function
+from swashlab.models import thesis
+
+STRUCTURE = ControllerStructure(
+    sca="PI", feedback_actuator="servo", rotor_velocity_feedback=True, pressure_feedback=True
+)
+VARIABLES = ("layshaft_ratio", "sca_kp", "sca_ki", "f2_f1", "rotor_velocity_gain")
+
+
+def _problem() -> ipopt.BandwidthProblem:
+    return ipopt.BandwidthProblem(
+        kind="3mass",
+        structure=STRUCTURE,
+        params=thesis(),
+        controller=ControllerParameters.default(),
+        variables=VARIABLES,
+        low=(0.01, 0.0, 0.1, 0.0, -0.2),
+        high=(0.6, 5.0, 50.0, 3.0, 0.2),
+        peak_max_db={"x_R": 1.0},
+        phase_margin_min_deg=45.0,
+        sine_spool_max_m=1e-3,
+        sine_flow_max_l_per_min=19.73,
+        sine_travel_max_m=0.04,
+    )
+
+
+def _reference(problem, params):
+    """The MX constraints of one sample (ipopt._sample_constraints) and their Jacobian in
+    (z, w_b, w_usage), as the formulation built them before."""
+    sym = SymbolicDesign(
+        problem.kind, problem.structure, problem.variables, params, problem.controller
+    )
+    wb, wu = ca.MX.sym("wb"), ca.MX.sym("wu")
+    g, lbg, ubg = ipopt._sample_constraints(sym, problem, wb, wu)
+    g = ca.vertcat(*g)
+    inputs = ca.vertcat(sym.z, wb, wu)
+    return ca.Function("ref", [sym.z, wb, wu], [g, ca.jacobian(g, inputs)]), lbg, ubg
+
+
+PLANTS = [thesis(), thesis().replace(blade_mass=1.3 * thesis().blade_mass)]
+
+
+@pytest.fixture(scope="module")
+def refs():
+    return [_reference(_problem(), p) for p in PLANTS]  # slow to build: once for both tests
+
+
+@pytest.mark.parametrize("usage_at", ["guaranteed", "each_sample"])
+def test_constraints_and_jacobian_equal_the_mx_formulation(usage_at, refs):
+    problem = _problem()
+    form = ipopt._Formulation(problem, PLANTS, usage_at=usage_at)
+    lbg = np.concatenate([np.r_[lo, 0.0] for _, lo, _ in refs])
+    ubg = np.concatenate([np.r_[hi, np.inf] for _, _, hi in refs])
+    np.testing.assert_array_equal(form.lbg, lbg)
+    np.testing.assert_array_equal(form.ubg, ubg)
+    lo, hi = form.lo, form.hi
+    rng = np.random.default_rng(7)
+    scale = 2 * np.pi * ipopt.F_REF_HZ
+    n_z = len(lo)
+    for _ in range(2):
+        u, t = rng.random(n_z), 0.7
+        w = np.array([0.8, 0.9])  # each sample's crossing / F_REF, >= t
+        g, jac = form.constraints.fun(np.r_[u, t, w])
+        z = lo + u * (hi - lo)
+        rows = 0
+        for i, (ref, _, _) in enumerate(refs):
+            usage = t if usage_at == "guaranteed" else w[i]
+            g_ref, j_ref = (np.array(v) for v in ref(z, scale * w[i], scale * usage))
+            m = g_ref.size
+            np.testing.assert_allclose(g[rows : rows + m], g_ref.ravel(), rtol=1e-9, atol=1e-12)
+            expected = np.zeros((m, jac.shape[1]))
+            expected[:, :n_z] = j_ref[:, :n_z] * (hi - lo)
+            expected[:, n_z + 1 + i] += j_ref[:, n_z] * scale
+            expected[:, n_z if usage_at == "guaranteed" else n_z + 1 + i] += (
+                j_ref[:, n_z + 1] * scale
+            )
+            tol = 1e-9 * np.abs(expected).max()
+            np.testing.assert_allclose(jac[rows : rows + m], expected, rtol=1e-7, atol=tol)
+            assert g[rows + m] == pytest.approx(w[i] - t)  # w_s >= t
+            rows += m + 1
+
+
+def test_matrix_function_is_built_once_per_model_structure_and_variables():
+    first = matrix_function("3mass", STRUCTURE, VARIABLES)
+    assert matrix_function("3mass", STRUCTURE, VARIABLES) is first
+    p1 = ipopt._Formulation(_problem()).parts[0]
+    assert p1.fun is first
