@@ -161,7 +161,7 @@ def _closed_port() -> int:
 @pytest.mark.parametrize(
     "address, problem",
     [
-        (f"tcp://127.0.0.1:{_closed_port()}", "no Dask scheduler answered within 10 s"),
+        ("tcp://127.0.0.1:CLOSED", "no Dask scheduler answered within 10 s"),
         ("local:0", "N must be 1.."),
         ("local:two", "expected local:N"),
         ("tcp://a b", "expected local:N or a scheduler address"),
@@ -170,6 +170,7 @@ def _closed_port() -> int:
 def test_a_scheduler_that_does_not_answer_is_one_line_and_writes_nothing(
     tmp_path, address, problem
 ):
+    address = address.replace("CLOSED", str(_closed_port()))  # here: test ids equal on every worker
     path = write(tmp_path, sweep_text(samples=64))
     proc = subprocess.run(
         [SWASHLAB, "sweep", str(path), "--no-progress", "--dask", address],

@@ -212,7 +212,10 @@ def test_ipopt_shows_start_i_of_n_with_each_starts_outcome(robust_run):
         assert f": {start['status']}, {start['iterations']} iterations" in line
         assert f"bandwidth {start['bandwidth_hz']:.4g} Hz" in line
     iterations = [t for t in texts if re.match(rf"ipopt \d/{n} starts, start \d of {n}, ", t)]
-    assert iterations and all("iteration " in t and " Hz" in t for t in iterations)
+    assert all("iteration " in t and " Hz" in t for t in iterations)
+    # iteration lines come at most once a second: a start that takes longer must show some
+    if any(start.get("seconds", 0.0) > 2.0 for start in starts):
+        assert iterations, texts
 
 
 def test_the_exchange_shows_each_round_and_its_worst_sample(robust_run):
