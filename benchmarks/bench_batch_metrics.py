@@ -41,6 +41,7 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from swashlab.design.analysis.arrays import FloatArray as _F
 from swashlab.design.analysis.batch_metrics import batch_frequency_metrics
 
 TWO_PI = 2.0 * np.pi
@@ -117,13 +118,8 @@ def servo_like_systems(
 
 
 def naive_grid_metrics(
-    A: NDArray[np.float64],
-    B: NDArray[np.float64],
-    C: NDArray[np.float64],
-    D: NDArray[np.float64],
-    omega: NDArray[np.float64],
-    chunk: int = 2000,
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    A: _F, B: _F, C: _F, D: _F, omega: _F, chunk: int = 2000
+) -> tuple[_F, _F, _F]:
     """Batched eig + residues on a fixed grid: bandwidth (Hz), peak (dB), peak frequency (Hz).
 
     The bandwidth is interpolated linearly in (log ω, dB) between the grid points around the
@@ -160,13 +156,7 @@ def naive_grid_metrics(
     return bw, pk, pf
 
 
-def python_control_loop(
-    A: NDArray[np.float64],
-    B: NDArray[np.float64],
-    C: NDArray[np.float64],
-    D: NDArray[np.float64],
-    omega: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+def python_control_loop(A: _F, B: _F, C: _F, D: _F, omega: _F) -> tuple[_F, _F, _F]:
     """The per-sample python-control loop: bandwidth (Hz), grid peak (dB) and its frequency (Hz)."""
     import control
 

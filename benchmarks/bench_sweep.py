@@ -18,7 +18,8 @@ closed and broken loop), the same with ``map(N, "thread", 2)``, and the compiled
 
 ``--ratio-samples`` prints the issue-13 ratios measured in one run, CPU and wall: the engine
 (matrices + every metric) against a bare ``numpy.linalg.eig`` of the same matrices, one thread,
-interleaved and the best of ``--repeat``; the same two with a 2-thread pool over 4096-sample
+interleaved, the best of ``--repeat`` and the median of the pairs' ratios (robust to a
+loaded machine); the same two with a 2-thread pool over 4096-sample
 chunks on ``--threads-samples`` samples (and half of them, for the per-sample scaling); the
 python-control loop (``bench_batch_metrics.python_control_loop``, bandwidth and peak only) on
 ``--control-samples`` of the same systems against the engine. It runs on an older checkout
@@ -142,9 +143,12 @@ def ratios(sweep, n: int, n_threads: int, n_control: int, repeat: int) -> None:
         for k, label in ((1, "CPU"), (0, "wall")):
             e = min(x[k] for x in eig)
             g = min(x[k] for x in eng)
+            pair = np.array([b[k] / a[k] for a, b in zip(eig, eng, strict=True)])
             print(
                 f"  1 thread, {n} samples, {label}: bare eig {e / n * 1e6:.1f} µs/sample, "
-                f"engine {g / n * 1e6:.1f} µs/sample: engine/eig {g / e:.2f}"
+                f"engine {g / n * 1e6:.1f} µs/sample: engine/eig {g / e:.2f} (best/best); "
+                f"median of the {repeat} interleaved pairs {np.median(pair):.2f} "
+                f"(quartiles {np.percentile(pair, 25):.2f}-{np.percentile(pair, 75):.2f})"
             )
         per_sample = min(x[1] for x in eng) / n  # CPU: robust to the machine's load
         for m in sorted({max(n_threads // 2, 1), n_threads}):

@@ -77,7 +77,7 @@ except ImportError:  # the flat layout before it
     from swashlab.design.controller import ControllerParameters, ControllerStructure
     from swashlab.design.evaluation import Design, evaluate
 from swashlab.models import linear_model, thesis
-params = thesis(rotor_stiffness=1.5e4)
+params = thesis(blade_stiffness=1.5e4)  # as the README (3mass reads blade_*)
 ss = linear_model("3mass").numeric(params)
 print(ss.to_control())
 design = Design("3mass", params, ControllerStructure(sca="PI"),

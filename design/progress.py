@@ -31,6 +31,7 @@ __all__ = [
     "Progress",
     "as_progress",
     "events_only",
+    "iteration_listener",
     "shown_value",
 ]
 
@@ -159,3 +160,15 @@ def events_only(progress: Progress) -> Progress:
     """``progress`` for work that is not the caller's batches: :data:`SILENT` for an older
     :class:`Callback` (it counts one search's batches), ``progress`` itself otherwise."""
     return SILENT if isinstance(progress, Callback) else progress
+
+
+def iteration_listener(
+    progress: Progress, done: int, name: str, *, scale: float = 1.0, **shown: Any
+) -> Callable[[int, float], None]:
+    """A solver's per-iteration callback ``f(k, value)``: a step at ``done`` showing ``shown``,
+    the iteration ``k`` and, as ``name``, ``value × scale`` in Hz (IPOPT's bandwidth objective)."""
+
+    def listener(k: int, value: float) -> None:
+        progress.step(done, **shown, iteration=k, **{name: f"{value * scale:.4g} Hz"})
+
+    return listener

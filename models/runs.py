@@ -29,6 +29,8 @@ __all__ = [
     "Run",
     "Waveform",
     "equilibrium",
+    "evaluate_into",
+    "output_map",
     "run",
     "start_state",
 ]
@@ -127,9 +129,29 @@ def _integrator(system: SymbolicSystem, samples: int) -> ca.Function:
 
 
 @cache
-def _output_map(system: SymbolicSystem, points: int) -> ca.Function:
+def output_map(system: SymbolicSystem, points: int) -> ca.Function:
+    """``h`` on ``points`` samples: (states, inputs) per column, one parameter vector."""
     _, h = system.functions()
-    return h.map(points)
+    return h.map(f"{h.name()}_map{points}", "serial", points, [2], [])  # one p for all points
+
+
+def evaluate_into(fn: ca.Function, args: Mapping[int, np.ndarray], result: np.ndarray) -> None:
+    """``fn``'s first output into ``result`` through a zero-copy buffer (no DM conversions).
+
+    CasADi stores matrices column-major: an (n, N) argument or result is an (N, n) C-ordered
+    numpy array. Converting the 3001-sample trajectories to and from ``DM`` took 20-40 % of a
+    run. Raises RuntimeError as ``fn(...)`` would (an integrator failure).
+    """
+    if not (result.flags.c_contiguous and result.dtype == np.float64):
+        raise ValueError("evaluate_into: result must be a C-contiguous float64 array")
+    buffer, trigger = fn.buffer()
+    held = []  # the buffers point into these arrays until ``trigger`` returns
+    for index, value in args.items():
+        array = np.ascontiguousarray(value, dtype=float)
+        held.append(array)
+        buffer.set_arg(index, memoryview(array))
+    buffer.set_res(0, memoryview(result))
+    trigger()
 
 
 @cache
@@ -212,19 +234,24 @@ def run(
     x0, reason = equilibrium(system, p, u0, guess)
     if x0 is None:
         return Run(system.name, False, reason)
+    states_t = np.empty((samples + 1, x0.size))  # (time, state): column-major (state, time)
+    states_t[0] = x0
     try:
-        result = _integrator(system, samples)(
-            x0=x0, p=np.r_[np.asarray(p, float), rows.T.ravel(), duration_s]
+        evaluate_into(
+            _integrator(system, samples),
+            {0: x0, 2: np.r_[np.asarray(p, float), rows.T.ravel(), duration_s]},
+            states_t[1:],
         )
     except RuntimeError as exc:
         first = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
         return Run(system.name, False, f"integrator failed: {first[:200]}")
-    states = np.column_stack([x0, np.array(result["xf"])])
-    if not np.all(np.isfinite(states)):
+    if not np.all(np.isfinite(states_t)):
         return Run(system.name, False, "integrator returned non-finite states (blow-up)")
     t = np.linspace(0.0, duration_s, samples + 1)
     u = np.array([waveforms.get(n, Waveform())(t) for n in system.input_names])
-    y = np.array(_output_map(system, t.size)(states, u, np.asarray(p, float)))
+    y_t = np.empty((t.size, len(system.outputs)))
+    evaluate_into(output_map(system, t.size), {0: states_t, 1: u.T, 2: p}, y_t)
+    y = np.ascontiguousarray(y_t.T)
     outputs = {name: y[i] for i, name in enumerate(system.output_names)}
     inputs = {name: u[i] for i, name in enumerate(system.input_names)}
     return Run(system.name, True, "", t, outputs, inputs)

@@ -19,6 +19,7 @@ import numpy as np
 
 from .errors import BadInput
 from .parameters import PlantParameters
+from .runs import evaluate_into, output_map
 from .system import SymbolicSystem
 
 __all__ = ["InputSignal", "Simulation", "equilibrium", "null_state", "simulate"]
@@ -146,14 +147,18 @@ def simulate(
         u0[system.index("inputs", name)] = value
     x0 = equilibrium(system, params, u0)
     signal = _signal_vector(system, inputs)
-    result = _integrator(system, grid, method)(x0=x0, p=np.r_[params.vector(), signal])
-    states = np.column_stack([x0, np.array(result["xf"])])
+    states_t = np.empty((len(grid), x0.size))  # (time, state): CasADi's column-major layout
+    states_t[0] = x0
+    p = np.asarray(params.vector(), float)
+    evaluate_into(_integrator(system, grid, method), {0: x0, 2: np.r_[p, signal]}, states_t[1:])
+    states = np.ascontiguousarray(states_t.T)
     t = np.array(grid)
     n_u = len(system.inputs)
     u = signal[:n_u, None] + signal[n_u : 2 * n_u, None] * np.sin(
         2 * np.pi * signal[2 * n_u :, None] * t
     )
-    _, h = system.functions()
-    y = np.array(h.map(len(t))(states, u, params.vector()))
+    y_t = np.empty((t.size, len(system.outputs)))
+    evaluate_into(output_map(system, t.size), {0: states_t, 1: u.T, 2: p}, y_t)
+    y = np.ascontiguousarray(y_t.T)
     outputs = {name: y[i] for i, name in enumerate(system.output_names)}
     return Simulation(system.name, t, states, outputs)

@@ -88,6 +88,21 @@ class PostgresServer:
         self._run("createdb", "-h", "127.0.0.1", "-p", str(self.port), "-U", "swash", name)
         return self.url(name)
 
+    def password_role(self, name: str, password: str) -> str:
+        """A login role that must give ``password`` (SCRAM: the one rule placed before the
+        server's ``trust`` rules, so every other role still connects as before) and owns a
+        database of its name; that database's URL."""
+        import psycopg
+
+        with psycopg.connect(self.url(), autocommit=True) as connection:
+            connection.execute(f"CREATE ROLE {name} LOGIN PASSWORD '{password}'")
+            connection.execute(f"CREATE DATABASE {name} OWNER {name}")
+        hba = self.data / "pg_hba.conf"
+        rule = f"host all {name} 127.0.0.1/32 scram-sha-256\n"
+        hba.write_text(rule + hba.read_text())
+        self._run("pg_ctl", "-D", str(self.data), "-w", "reload")
+        return f"postgresql://{name}:{password}@127.0.0.1:{self.port}/{name}"
+
     def stop(self) -> None:
         try:
             self._run("pg_ctl", "-D", str(self.data), "-m", "immediate", "-w", "stop")

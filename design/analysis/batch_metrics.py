@@ -16,6 +16,10 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
 from swashlab.design.analysis import kernels
+from swashlab.design.analysis.arrays import BoolArray as _B
+from swashlab.design.analysis.arrays import ComplexArray as _C
+from swashlab.design.analysis.arrays import FloatArray as _F
+from swashlab.design.analysis.arrays import IndexArray as _I
 from swashlab.design.analysis.modal import (
     ModalStack,
     dc_gain,
@@ -36,10 +40,6 @@ __all__ = [
     "robust_sample",
 ]
 
-_F = NDArray[np.float64]
-_C = NDArray[np.complex128]
-_B = NDArray[np.bool_]
-_I = NDArray[np.intp]
 _TWO_PI = 2.0 * np.pi
 _EPS = np.finfo(float).eps
 _SLACK = 64.0 * _EPS
@@ -484,6 +484,8 @@ def _blocked(
 ) -> tuple[NDArray, ...]:
     """Apply ``func(x, mu, c, d2)`` to blocks of samples (keeps temporaries in cache)."""
     K = x.shape[0]
+    if kernels.available():  # compiled: no temporaries to keep in cache, one call
+        return func(x, mu, c, d2)
     outs: tuple[NDArray, ...] | None = None
     for i0 in range(0, K, _EVAL_BLOCK):
         sl = slice(i0, min(K, i0 + _EVAL_BLOCK))
@@ -593,8 +595,9 @@ def _certify_all(
     is_cross = np.empty((K, M), dtype=bool)
     is_peak = np.empty((K, M), dtype=bool)
     upper = np.empty((K, M))
-    for i0 in range(0, K, _EVAL_BLOCK):
-        sl = slice(i0, min(K, i0 + _EVAL_BLOCK))
+    block = K if kernels.available() else _EVAL_BLOCK  # the compiled certificates: one call
+    for i0 in range(0, K, max(block, 1)):
+        sl = slice(i0, min(K, i0 + block))
         cross_ok, peak_ok, is_cross[sl], has_max, upper[sl], fmax = _certify(
             tuple(g[sl] for g in grid), model, sl, L2, zero_dc, x_peak_max
         )

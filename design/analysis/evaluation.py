@@ -175,13 +175,28 @@ def step_usage(ss: StateSpaceData, amplitude_m: float, *, samples: int = 4000) -
     big[:n, n] = ss.B[:, i_in] * dt
     phi = sla.expm(big)
     ad, bd = phi[:n, :n], phi[:n, n]
-    x = np.zeros(n)
     c, d = ss.C[rows, :], ss.D[rows, i_in]
-    peak = np.abs(d * amplitude_m)
-    for _ in range(samples):
-        x = ad @ x + bd * amplitude_m
-        peak = np.maximum(peak, np.abs(c @ x + d * amplitude_m))
+    x = _step_states(ad, bd * amplitude_m, samples)
+    peak = np.maximum(np.abs(d * amplitude_m), np.abs(c @ x + (d * amplitude_m)[:, None]).max(1))
     return Usage("step", amplitude_m, 0.0, {k: float(v) for k, v in zip(names, peak, strict=True)})
+
+
+def _step_states(ad: np.ndarray, bu: np.ndarray, samples: int) -> np.ndarray:
+    """States x_1..x_samples (columns) of x_k = ad x_(k-1) + bu from x_0 = 0, by doubling.
+
+    x_(k+m) = x_m + ad^m x_k, so each doubling of the known block is one matrix product: about
+    log2(samples) products instead of ``samples`` steps of a Python loop (same values to ~1e-14).
+    """
+    x = np.empty((ad.shape[0], samples))
+    x[:, 0] = bu
+    known, power = 1, ad
+    while known < samples:
+        more = min(known, samples - known)
+        x[:, known : known + more] = x[:, known - 1 : known] + power @ x[:, :more]
+        known += more
+        if known < samples:
+            power = power @ power
+    return x
 
 
 @one_blas_thread

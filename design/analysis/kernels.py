@@ -23,6 +23,9 @@ from contextlib import contextmanager
 import numpy as np
 from numpy.typing import NDArray
 
+from swashlab.design.analysis.arrays import ComplexArray as _C
+from swashlab.design.analysis.arrays import FloatArray as _F
+
 __all__ = [
     "MAX_TERMS",
     "available",
@@ -33,11 +36,11 @@ __all__ = [
     "g_neg",
     "h_points",
     "interval_even_sums",
+    "modal_available",
+    "modal_inverse",
     "reason",
+    "residues",
 ]
-
-_F = NDArray[np.float64]
-_C = NDArray[np.complex128]
 
 _CODE = r"""
 #include <math.h>
@@ -83,6 +86,27 @@ int sw_eval_points(ll K, ll M, ll m, const ll* rows, const double* x, const doub
   return 0;
 }
 
+/* one mode's terms of the even sums over a tile: s0 += w/d², s1 += w/d⁴ (, s2 += w/d⁶);
+   always inlined with a constant `six`, so that each call is its own loop without the test */
+static inline __attribute__((always_inline)) void even_mode(
+    ll n, const double* restrict av, const double* restrict bv, double p, double q2, double w,
+    int six, double* restrict s0, double* restrict s1, double* restrict s2) {
+  for (ll j = 0; j < n; ++j) {
+    double dx = vmax(vmax(av[j] - p, p - bv[j]), 0.0);
+    dx = dx * dx;
+    dx = dx + q2;
+    const double inv = 1.0 / dx;
+    double t = w * inv;
+    s0[j] += t;
+    t *= inv;
+    s1[j] += t;
+    if (six) {
+      t *= inv;
+      s2[j] += t;
+    }
+  }
+}
+
 /* the even sums Σ|c_k|/d_k^2, ^4 (, ^6) of one row's intervals [a_j, b_j], j < n <= TILE */
 static void even_tile(ll m, const double* mi, const double* ai, ll n, const double* restrict av,
                       const double* restrict bv, int nsum, double* restrict s0,
@@ -90,32 +114,10 @@ static void even_tile(ll m, const double* mi, const double* ai, ll n, const doub
   for (ll j = 0; j < n; ++j) { s0[j] = 0.0; s1[j] = 0.0; s2[j] = 0.0; }
   for (ll k = 0; k < m; ++k) {
     const double p = mi[2 * k], q = mi[2 * k + 1], w = ai[k];
-    const double q2 = q * q;
-    if (nsum > 2) {
-      for (ll j = 0; j < n; ++j) {
-        double dx = vmax(vmax(av[j] - p, p - bv[j]), 0.0);
-        dx = dx * dx;
-        dx = dx + q2;
-        const double inv = 1.0 / dx;
-        double t = w * inv;
-        s0[j] += t;
-        t *= inv;
-        s1[j] += t;
-        t *= inv;
-        s2[j] += t;
-      }
-    } else {
-      for (ll j = 0; j < n; ++j) {
-        double dx = vmax(vmax(av[j] - p, p - bv[j]), 0.0);
-        dx = dx * dx;
-        dx = dx + q2;
-        const double inv = 1.0 / dx;
-        double t = w * inv;
-        s0[j] += t;
-        t *= inv;
-        s1[j] += t;
-      }
-    }
+    if (nsum > 2)
+      even_mode(n, av, bv, p, q * q, w, 1, s0, s1, s2);
+    else
+      even_mode(n, av, bv, p, q * q, w, 0, s0, s1, s2);
   }
 }
 
@@ -373,6 +375,144 @@ static void np_csum(const double* a, ll n2, double* rr, double* ri) {
   *rr = r1 + r2; *ri = i1 + i2;
 }
 
+/* ModalStack's V⁻¹ of a real matrix's eigenvectors V (numpy.linalg.eig's complex form) through
+   the real form R = [.. Re v_k, Im v_k ..] (one column per real mode, two per conjugate pair):
+   R = V T with T block-diagonal, so V⁻¹ = T R⁻¹: rows k, k+1 of V⁻¹ are (X_k ∓ j X_(k+1))/2 of
+   X = R⁻¹ (real LU with partial pivoting: a quarter of the complex inverse's work). Also the
+   Frobenius norms of V and V⁻¹. status: 0 done, 1 singular (exact zero pivot), 2 not of the
+   conjugate-pair form (the caller inverts that row in numpy). */
+int sw_modal_inverse(ll N, ll n, const double* lam, const double* v, double* vinv, double* fro,
+                     unsigned char* status) {
+  if (n > 64) return 1;
+  double R[64 * 64], X[64 * 128];
+  for (ll s = 0; s < N; ++s) {
+    const double* L = lam + 2 * s * n;
+    const double* V = v + 2 * s * n * n;
+    double* W = vinv + 2 * s * n * n;
+    int form = 1;
+    for (ll k = 0; k < n && form; ++k) {
+      const double li = L[2 * k + 1];
+      if (li == 0.0) {
+        for (ll i = 0; i < n; ++i) {
+          R[i * n + k] = V[2 * (i * n + k)];
+          if (V[2 * (i * n + k) + 1] != 0.0) form = 0;
+        }
+      } else if (li > 0.0 && k + 1 < n && L[2 * k + 2] == L[2 * k] && L[2 * k + 3] == -li) {
+        for (ll i = 0; i < n; ++i) {
+          const double re = V[2 * (i * n + k)], im = V[2 * (i * n + k) + 1];
+          if (V[2 * (i * n + k + 1)] != re || V[2 * (i * n + k + 1) + 1] != -im) form = 0;
+          R[i * n + k] = re;
+          R[i * n + k + 1] = im;
+        }
+        ++k;
+      } else {
+        form = 0;
+      }
+    }
+    if (!form) { status[s] = 2; continue; }
+    /* Gauss-Jordan with partial pivoting on [R | I] (rows of width 2n): X = R⁻¹ */
+    const ll w2 = 2 * n;
+    for (ll i = 0; i < n; ++i) {
+      double* g = X + i * w2;
+      for (ll j = 0; j < n; ++j) { g[j] = R[i * n + j]; g[n + j] = 0.0; }
+      g[n + i] = 1.0;
+    }
+    int singular = 0;
+    for (ll k = 0; k < n; ++k) {
+      ll p = k;
+      double best = fabs(X[k * w2 + k]);
+      for (ll i = k + 1; i < n; ++i) {
+        const double t = fabs(X[i * w2 + k]);
+        if (t > best) { best = t; p = i; }
+      }
+      if (best == 0.0 || best != best) { singular = 1; break; }
+      double* restrict gk = X + k * w2;
+      if (p != k) {
+        double* restrict gp = X + p * w2;
+        for (ll j = 0; j < w2; ++j) { const double t = gk[j]; gk[j] = gp[j]; gp[j] = t; }
+      }
+      const double inv = 1.0 / gk[k];
+      for (ll j = 0; j < w2; ++j) gk[j] *= inv;
+      for (ll i = 0; i < n; ++i) {
+        if (i == k) continue;
+        double* restrict gi = X + i * w2;
+        const double f = gi[k];
+        if (f != 0.0)
+          for (ll j = 0; j < w2; ++j) gi[j] -= f * gk[j];
+      }
+    }
+    if (singular) {
+      status[s] = 1;
+      for (ll i = 0; i < 2 * n * n; ++i) W[i] = 0.0;
+      fro[2 * s] = INFINITY; fro[2 * s + 1] = INFINITY;
+      continue;
+    }
+    double fv[4] = {0.0, 0.0, 0.0, 0.0}, fw[4] = {0.0, 0.0, 0.0, 0.0};
+    ll i4 = 0;
+    for (; i4 + 4 <= 2 * n * n; i4 += 4)
+      for (ll t = 0; t < 4; ++t) fv[t] += V[i4 + t] * V[i4 + t];
+    for (; i4 < 2 * n * n; ++i4) fv[0] += V[i4] * V[i4];
+    for (ll k = 0; k < n; ++k) {
+      const double* xk = X + k * w2 + n;
+      if (L[2 * k + 1] == 0.0) {
+        for (ll j = 0; j < n; ++j) { W[2 * (k * n + j)] = xk[j]; W[2 * (k * n + j) + 1] = 0.0; }
+      } else {
+        const double* xk1 = xk + w2;
+        for (ll j = 0; j < n; ++j) {
+          const double xr = 0.5 * xk[j], xi = 0.5 * xk1[j];
+          W[2 * (k * n + j)] = xr; W[2 * (k * n + j) + 1] = -xi;
+          W[2 * ((k + 1) * n + j)] = xr; W[2 * ((k + 1) * n + j) + 1] = xi;
+        }
+        ++k;
+      }
+    }
+    for (i4 = 0; i4 + 4 <= 2 * n * n; i4 += 4)
+      for (ll t = 0; t < 4; ++t) fw[t] += W[i4 + t] * W[i4 + t];
+    for (; i4 < 2 * n * n; ++i4) fw[0] += W[i4] * W[i4];
+    fro[2 * s] = sqrt((fv[0] + fv[1]) + (fv[2] + fv[3]));
+    fro[2 * s + 1] = sqrt((fw[0] + fw[1]) + (fw[2] + fw[3]));
+    status[s] = 0;
+  }
+  return 0;
+}
+
+/* modal.residues for m outputs: r[s, o, k] = (c[s, o] · v[s, :, k]) (w_k[s] · b[s]) */
+int sw_residues(ll N, ll n, ll m, const double* v, const double* vinv, const double* b,
+                const double* c, double* out) {
+  if (n > 256) return 1;
+  double wb[512], cv[512];
+  for (ll s = 0; s < N; ++s) {
+    const double* V = v + 2 * s * n * n;
+    const double* W = vinv + 2 * s * n * n;
+    const double* B = b + s * n;
+    for (ll k = 0; k < n; ++k) {
+      double re = 0.0, im = 0.0;
+      for (ll j = 0; j < n; ++j) {
+        re += W[2 * (k * n + j)] * B[j];
+        im += W[2 * (k * n + j) + 1] * B[j];
+      }
+      wb[2 * k] = re; wb[2 * k + 1] = im;
+    }
+    for (ll o = 0; o < m; ++o) {
+      const double* Cr = c + (s * m + o) * n;
+      for (ll k = 0; k < n; ++k) { cv[2 * k] = 0.0; cv[2 * k + 1] = 0.0; }
+      for (ll i = 0; i < n; ++i) {
+        const double ci = Cr[i];
+        if (ci == 0.0) continue;
+        const double* Vi = V + 2 * i * n;
+        for (ll k = 0; k < 2 * n; ++k) cv[k] += ci * Vi[k];
+      }
+      double* O = out + 2 * (s * m + o) * n;
+      for (ll k = 0; k < n; ++k) {
+        const double ar = cv[2 * k], ai = cv[2 * k + 1], br = wb[2 * k], bi = wb[2 * k + 1];
+        O[2 * k] = ar * br - ai * bi;
+        O[2 * k + 1] = ar * bi + ai * br;
+      }
+    }
+  }
+  return 0;
+}
+
 /* certified_fast_path's G(−λ_k) = D + Σ_l r_l/(−λ_k − λ_l): lk (K, m), lam, r (K, n) */
 int sw_g_neg(ll K, ll m, ll n, const double* lk, const double* lam, const double* r,
              const double* D, double* out) {
@@ -403,9 +543,10 @@ _state: dict[str, object] = {}
 _UNSET = object()
 
 
-def _library() -> ctypes.CDLL | None:
-    """The kernels' library, built and loaded once (None without a compiler or when off)."""
-    if not _state.get("on", True):
+def _library(switch: str = "on") -> ctypes.CDLL | None:
+    """The kernels' library, built and loaded once (None without a compiler or when ``switch``,
+    "on" for the post-eig kernels or "modal" for :func:`modal_inverse`/:func:`residues`, is off)."""
+    if not _state.get(switch, True):
         return None
     lib = _state.get("lib", _UNSET)
     if lib is not _UNSET:
@@ -427,6 +568,8 @@ def _library() -> ctypes.CDLL | None:
                     ("sw_certify_fm", [ll, ll, ll, p, *[p] * 14, d, d, *[p] * 6]),
                     ("sw_certify_h", [ll, ll, ll, p, *[p] * 9, d, p, p]),
                     ("sw_g_neg", [ll, ll, ll, p, p, p, p, p]),
+                    ("sw_modal_inverse", [ll, ll, p, p, p, p, p]),
+                    ("sw_residues", [ll, ll, ll, p, p, p, p, p]),
                 ):
                     fn = getattr(lib, name)
                     fn.argtypes, fn.restype = args, ctypes.c_int
@@ -442,24 +585,33 @@ def available() -> bool:
 
 def reason() -> str:
     """Why the kernels are not in use ("" when they are)."""
-    if not _state.get("on", True):
+    if not _state.get("on", True) or not _state.get("modal", True):
         return "switched off (kernels.enabled(False))"
     _library()
     return str(_state["reason"])
 
 
+def modal_available() -> bool:
+    """Whether :func:`modal_inverse` and :func:`residues` are in use (else numpy's inverse)."""
+    return _library("modal") is not None
+
+
 @contextmanager
-def enabled(on: bool) -> Iterator[None]:
+def enabled(on: bool, *, modal: bool | None = None) -> Iterator[None]:
     """Switch the kernels on or off inside a ``with`` block (the numpy paths when off).
 
+    ``modal`` (default: as ``on``) switches :func:`modal_inverse` and :func:`residues` alone:
+    unlike the post-eig kernels they are not bit-identical to their numpy path (a different,
+    equally stable, order of operations: agreement to rounding, ~κ·1e-16 relative).
     For comparisons and tests; process-wide, so not for use while other threads evaluate.
     """
-    before = _state.get("on", True)
+    before = _state.get("on", True), _state.get("modal", True)
     _state["on"] = bool(on)
+    _state["modal"] = bool(on if modal is None else modal)
     try:
         yield
     finally:
-        _state["on"] = before
+        _state["on"], _state["modal"] = before
 
 
 def _ptr(a: np.ndarray | None) -> int | None:
@@ -627,4 +779,38 @@ def g_neg(lam_k: _C, lam: _C, r: _C, D: _F) -> _C:
         raise ValueError(f"g_neg: at most {MAX_TERMS} poles per row")
     out = np.empty((K, m), dtype=np.complex128)
     lib.sw_g_neg(K, m, lam.shape[1], *map(_ptr, (lam_k, lam, r, D, out)))
+    return out
+
+
+def modal_inverse(
+    lam: _C, v: _C
+) -> tuple[_C, NDArray[np.uint8], NDArray[np.float64], NDArray[np.float64]]:
+    """V⁻¹ of each eigenvector matrix ``v`` (N, n, n) of a real matrix with poles ``lam`` (N, n).
+
+    Returns ``(v_inv, status, ‖V‖_F, ‖V⁻¹‖_F)``; ``status`` 0 done, 1 singular (norms inf,
+    ``v_inv`` zero), 2 not numpy.linalg.eig's conjugate-pair form (left for numpy).
+    """
+    lib = _library("modal")
+    assert lib is not None
+    lam, v = _cplx(lam), _cplx(v)
+    N, n = lam.shape
+    if n > 64:
+        raise ValueError("modal_inverse: at most 64 states")
+    v_inv = np.empty_like(v)
+    fro = np.empty((N, 2))
+    status = np.empty(N, dtype=np.uint8)
+    lib.sw_modal_inverse(N, n, *map(_ptr, (lam, v, v_inv, fro, status)))
+    return v_inv, status, fro[:, 0], fro[:, 1]
+
+
+def residues(v: _C, v_inv: _C, b: _F, c: _F) -> _C:
+    """``modal.residues`` for m outputs: ``(c v_k)(w_k b)``, ``c`` (N, m, n) -> (N, m, n)."""
+    lib = _library("modal")
+    assert lib is not None
+    v, v_inv, b, c = _cplx(v), _cplx(v_inv), _real(b), _real(c)
+    N, m, n = c.shape
+    if n > MAX_TERMS:
+        raise ValueError(f"residues: at most {MAX_TERMS} states")
+    out = np.empty((N, m, n), dtype=np.complex128)
+    lib.sw_residues(N, n, m, *map(_ptr, (v, v_inv, b, c, out)))
     return out

@@ -32,6 +32,7 @@ __all__ = [
     "LOAD_POINTS",
     "band_minimum",
     "load_metrics",
+    "stiffness_function",
 ]
 
 LOAD_BAND_HZ = (0.1, 20.0)
@@ -93,11 +94,13 @@ def band_minimum(
     return np.where(bad, np.nan, best), np.where(bad, np.nan, f_best)
 
 
-def load_metrics(ss: StateSpaceData, output: str) -> dict[str, float]:
-    """The load metrics of ``output`` [N/m] (and ``load_stiffness_min_hz`` [Hz]), one design.
+def stiffness_function(
+    ss: StateSpaceData, output: str
+) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
+    """|F_ext/output|(j2πf) [N/m] of one design as a function of (1, m) frequencies [Hz].
 
     G(jω) from the one modal core (:class:`~.modal.ModalStack`, direct solves where it is
-    ill-conditioned), decomposed once for the grid and the refinement.
+    ill-conditioned), decomposed once for every call (the grid and the refinement).
     """
     a, b, c, d = ss.channel(output, "F_ext")
     modal = ModalStack(np.asarray(a, float)[None])
@@ -109,6 +112,16 @@ def load_metrics(ss: StateSpaceData, output: str) -> dict[str, float]:
         with np.errstate(divide="ignore"):
             return 1.0 / np.abs(modal.response(r, b1, c1, d1, 2 * np.pi * f_hz))
 
+    return stiffness
+
+
+def load_metrics(ss: StateSpaceData, output: str) -> dict[str, float]:
+    """The load metrics of ``output`` [N/m] (and ``load_stiffness_min_hz`` [Hz]), one design.
+
+    G(jω) from the one modal core (:class:`~.modal.ModalStack`, direct solves where it is
+    ill-conditioned), decomposed once for the grid and the refinement.
+    """
+    stiffness = stiffness_function(ss, output)
     k_min, f_min = band_minimum(stiffness, 1)
     out = {"load_stiffness_min_n_per_m": float(k_min[0]), "load_stiffness_min_hz": float(f_min[0])}
     at = stiffness(np.array([LOAD_FREQUENCIES_HZ]))[0]

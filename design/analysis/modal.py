@@ -16,11 +16,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swashlab.design.analysis import kernels, stability
-
-_F = NDArray[np.float64]
-_C = NDArray[np.complex128]
-_B = NDArray[np.bool_]
-_I = NDArray[np.intp]
+from swashlab.design.analysis.arrays import BoolArray as _B
+from swashlab.design.analysis.arrays import ComplexArray as _C
+from swashlab.design.analysis.arrays import FloatArray as _F
+from swashlab.design.analysis.arrays import IndexArray as _I
 
 __all__ = [
     "ModalStack",
@@ -57,6 +56,10 @@ def residues(v: _C, v_inv: _C, b: _F, c: _F) -> _C:
     ``v, v_inv`` (N, n, n), ``b`` (N, n); ``c`` (N, n) for one output (residues (N, n)) or
     (N, m, n) for m outputs sharing the decomposition (residues (N, m, n), one stacked matmul).
     """
+    real = not (np.iscomplexobj(b) or np.iscomplexobj(c))
+    if real and kernels.modal_available() and v.shape[-1] <= kernels.MAX_TERMS:  # one C pass
+        r = kernels.residues(v, v_inv, b, c[:, None, :] if c.ndim == 2 else c)
+        return r[:, 0, :] if c.ndim == 2 else r
     if c.ndim == 2:
         return np.einsum("ij,ijk->ik", c, v) * np.einsum("ijk,ik->ij", v_inv, b)
     wb = (v_inv @ b[:, :, None])[:, :, 0]
@@ -77,9 +80,27 @@ class ModalStack:
     def __init__(self, a: _F) -> None:
         self.a = a
         self.lam, self.v = np.linalg.eig(a)
-        self.v_inv, good = batched_inverse(self.v)
-        low, high = np.full(a.shape[0], np.inf), np.full(a.shape[0], np.inf)
-        low[good], high[good] = stability.condition_bounds(self.v[good], self.v_inv[good])
+        n = a.shape[-1]
+        if np.isrealobj(a) and 0 < n <= 64 and kernels.modal_available():
+            # V⁻¹ through the real form of the eigenvectors (one C pass, with ‖V‖_F‖V⁻¹‖_F)
+            self.v_inv, status, f_v, f_inv = kernels.modal_inverse(self.lam, self.v)
+            high = f_v * f_inv
+            low = high / n
+            rest = np.flatnonzero(status == 2)
+            if rest.size:
+                self.v_inv[rest], good = batched_inverse(self.v[rest])
+                lo, hi = np.full(rest.size, np.inf), np.full(rest.size, np.inf)
+                lo[good], hi[good] = stability.condition_bounds(
+                    self.v[rest][good], self.v_inv[rest][good]
+                )
+                low[rest], high[rest] = lo, hi
+        else:
+            self.v_inv, good = batched_inverse(self.v)
+            low, high = np.full(a.shape[0], np.inf), np.full(a.shape[0], np.inf)
+            if good.all():
+                low, high = stability.condition_bounds(self.v, self.v_inv)
+            else:
+                low[good], high[good] = stability.condition_bounds(self.v[good], self.v_inv[good])
         self.max_real_pole = self.lam.real.max(axis=1)
         self.stable = stability.stable_poles(self.lam)
         self.modal_ok = low <= stability.MODAL_KAPPA_MAX
@@ -368,23 +389,27 @@ def _newton(
     s: _I, lo: _F, hi: _F, hlo: _F, hhi: _F, mu: _C, c: _C, e: _F, iterations: int = 60
 ) -> _F:
     """The root of h in each certified bracket [lo, hi] (h monotone there): Newton steps from
-    the secant point, bisection when a step leaves the bracket; relative step 1e-13 in x."""
+    the secant point, bisection when a step leaves the bracket; relative step 1e-13 in x.
+    A root leaves the iteration once converged (``s``: each bracket's model in ``mu, c, e``)."""
     lo, hi = lo.copy(), hi.copy()
-    mu, c, e = mu[s], c[s], e[s]
     x = lo - hlo * (hi - lo) / (hhi - hlo)
     x = np.where((x > lo) & (x < hi), x, 0.5 * (lo + hi))
-    positive = hlo > 0
+    active = np.arange(s.size)
     for _ in range(iterations):
-        hx, dx = (v[:, 0] for v in _h(x[:, None], mu, c, e))
-        left = (hx > 0) == positive
-        lo = np.where(left, x, lo)
-        hi = np.where(left, hi, x)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xn = x - hx / dx
-        new = np.where(np.isfinite(xn) & (xn >= lo) & (xn <= hi), xn, 0.5 * (lo + hi))
-        new = np.where(hx == 0, x, new)
-        converged = (np.abs(new - x) <= _NEWTON_RTOL * np.abs(new)) | (hi - lo <= _NEWTON_RTOL * hi)
-        x = new
-        if converged.all():
+        if not active.size:
             break
+        xi, lo_i, hi_i = x[active], lo[active], hi[active]
+        hx, dx = (v[:, 0] for v in _h_rows(xi[:, None], mu, c, e, s[active]))
+        left = (hx > 0) == (hlo[active] > 0)
+        lo_i = np.where(left, xi, lo_i)
+        hi_i = np.where(left, hi_i, xi)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xn = xi - hx / dx
+        new = np.where(np.isfinite(xn) & (xn >= lo_i) & (xn <= hi_i), xn, 0.5 * (lo_i + hi_i))
+        new = np.where(hx == 0, xi, new)
+        converged = (np.abs(new - xi) <= _NEWTON_RTOL * np.abs(new)) | (
+            hi_i - lo_i <= _NEWTON_RTOL * hi_i
+        )
+        x[active], lo[active], hi[active] = new, lo_i, hi_i
+        active = active[~converged]
     return x

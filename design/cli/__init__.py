@@ -131,8 +131,27 @@ def _one_line(message: str) -> str:
     return text[: MAX_LINE_CHARS - 30].rstrip() + f"... ({len(text)} characters)"
 
 
+SINGLE_THREAD_BLAS = {"OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "BLIS_NUM_THREADS": "1"}
+"""What a CLI process starts its BLAS with, unless the user set a thread count
+(:func:`~swashlab.design.analysis.threads.user_fixed`'s variables, ``OMP_NUM_THREADS`` included).
+Every command does small-matrix work (n ≤ 20), where BLAS threads only cost; the cores go to
+swashlab's own pools (``--threads``, ``--workers``), whose processes inherit the setting."""
+
+
+def _single_thread_blas() -> None:
+    """Set :data:`SINGLE_THREAD_BLAS` before numpy loads a BLAS (too late once it has: the
+    scoped :func:`~swashlab.design.analysis.threads.one_blas_thread` then does the work)."""
+    if "numpy" in sys.modules:
+        return
+    names = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
+    if any(os.environ.get(name) for name in (*names, "OMP_NUM_THREADS")):
+        return
+    os.environ.update(SINGLE_THREAD_BLAS)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command line (``sys.argv[1:]`` by default) and return its exit code."""
+    _single_thread_blas()
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(_command(argv))
     try:

@@ -7,11 +7,11 @@ import math
 import time
 from pathlib import Path
 
+from swashlab.design.cli.common import add_param_arguments, plant_overrides
 from swashlab.design.cli.output import print_json, table
 from swashlab.design.verify.bench import ALL_TESTS, replay, sine_row, step_row
 from swashlab.models import KINDS
 from swashlab.models.errors import BadInput
-from swashlab.models.parameter_files import file_overrides
 from swashlab.models.parameters import parse_assignments, thesis
 from swashlab.models.reads import check_overrides
 from swashlab.models.replay import Rig, SineReplay
@@ -35,17 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     rep.add_argument(
         "--kind", choices=KINDS, default="1mass", help="FCA model (default 1mass: no rotor)"
     )
-    rep.add_argument(
-        "--param", action="append", default=[], metavar="NAME=VALUE", help="override a parameter"
-    )
-    rep.add_argument(
-        "--params",
-        default=None,
-        metavar="FILE",
-        help="a parameter-set file (e.g. from `swashlab identify`); --param wins",
-    )
+    add_param_arguments(rep)
     rep.add_argument("--plot", metavar="DIR", help="write one figure per test into DIR")
-    rep.add_argument("--json", action="store_true", help="machine-readable output")
     rep.set_defaults(run=_replay)
 
 
@@ -53,15 +44,18 @@ def _f(value: float, digits: int = 3) -> str:
     return "—" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
 
 
-def _cavitation(row: dict) -> str:
-    return " CAVITATION" if row.get("cavitation") else ""
+def _pressures(row: dict) -> str:
+    """The lowest supply / chamber pressures [MPa] column, flagged when a chamber cavitated."""
+    cavitation = " CAVITATION" if row.get("cavitation") else ""
+    return (
+        f"{_f(row['min_supply_pressure_mpa'], 2)} / "
+        f"{_f(row['min_chamber_pressure_mpa'], 2)}{cavitation}"
+    )
 
 
 def _replay(args: argparse.Namespace) -> int:
-    overrides = parse_assignments(args.param)
-    check_overrides(args.kind, overrides)
-    from_file = file_overrides(args.params, kind=args.kind) if args.params else {}
-    params = thesis(**{**from_file, **overrides})
+    check_overrides(args.kind, parse_assignments(args.param))
+    params = thesis(**plant_overrides(args))
     unknown = [n for n in args.tests if n not in ALL_TESTS]
     if unknown:
         raise BadInput(f"test {unknown[0]}: unknown; expected one of {', '.join(ALL_TESTS)}")
@@ -108,8 +102,7 @@ def _replay(args: argparse.Namespace) -> int:
                     _f(s["angle_error_pct"], 2),
                     _f(s["peak_spool_opening_mm"]),
                     _f(s["peak_flow_demand_l_per_min"], 1),
-                    f"{_f(s['min_supply_pressure_mpa'], 2)} / "
-                    f"{_f(s['min_chamber_pressure_mpa'], 2)}" + _cavitation(s),
+                    _pressures(s),
                 ]
             )
         print("\nStep tests (table 3.7, eq. 3.1 input, 5 kN ± 1 kN load)")
@@ -148,8 +141,7 @@ def _replay(args: argparse.Namespace) -> int:
                     _f(s["bench_phase_lag_deg"], 2),
                     f"{s['phase_error_deg']:+.2f}",
                     _f(s["peak_flow_demand_l_per_min"], 1),
-                    f"{_f(s['min_supply_pressure_mpa'], 2)} / "
-                    f"{_f(s['min_chamber_pressure_mpa'], 2)}" + _cavitation(s),
+                    _pressures(s),
                 ]
             )
         print("\nSine tests (table 3.8, ±1 cm on the Forward FCA, 5 kN ± 1 kN load)")

@@ -7,7 +7,13 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from swashlab.design.cli.common import add_design_options, args_design, design_values
+from swashlab.design.cli.arguments import add_choice
+from swashlab.design.cli.common import (
+    add_design_options,
+    args_design,
+    design_values,
+    study_variables,
+)
 from swashlab.design.cli.numbers import add_number
 from swashlab.design.cli.output import print_json, table
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
@@ -55,17 +61,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         integer=True,
     )
     add_number(parser, "--seed", "seed", "Sobol scrambling seed", default=0, integer=True)
-    parser.add_argument(
+    add_choice(
+        parser,
         "--vertices",
-        choices=("corners", "theta-box"),
-        default="corners",
-        help="vertex set: the box's corners (exact hull) or the θ box (conservative)",
+        ("corners", "theta-box"),
+        "vertex set: the box's corners (exact hull) or the θ box (conservative)",
     )
-    parser.add_argument(
-        "--solver",
-        choices=("CLARABEL", "SCS"),
-        default="CLARABEL",
-        help="the cvxpy SDP solver (default CLARABEL; SCS is first-order, looser)",
+    add_choice(
+        parser, "--solver", ("CLARABEL", "SCS"), "the cvxpy SDP solver (SCS: first-order, looser)"
     )
     add_number(
         parser,
@@ -122,7 +125,7 @@ def study_design(target: str) -> Design:
 def _design(args: argparse.Namespace) -> Design:
     if args.study is None:
         return args_design(args)
-    plant_values, controller_values = design_values(args)
+    plant_values, controller_values = design_values(args, study_variables(_load_record(args.study)))
     for flag, value in (("--sca", args.sca), ("--feedback-actuator", args.feedback_actuator)):
         if value is not None:
             raise BadInput(f"{flag}: not with --study (the study fixes the structure)")

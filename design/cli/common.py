@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
+from swashlab.design.cli.arguments import add_parameter_set
 from swashlab.design.cli.numbers import add_at_argument, add_number
 from swashlab.design.loop.controller import (
     DESIGN_ALIASES,
@@ -30,24 +31,13 @@ __all__ = [
     "infer_structure",
     "parse_design",
     "plant_overrides",
+    "study_variables",
 ]
 
 
 def add_param_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--param NAME=VALUE`` (repeatable) and ``--json``."""
-    parser.add_argument(
-        "--param",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="override a plant parameter (see `swashlab model show`)",
-    )
-    parser.add_argument(
-        "--params",
-        default=None,
-        metavar="FILE",
-        help="a parameter-set file (TOML/JSON, e.g. from `swashlab identify`); --param wins",
-    )
+    """``--param NAME=VALUE`` (repeatable), ``--params FILE`` and ``--json``."""
+    add_parameter_set(parser)
     parser.add_argument("--json", action="store_true", help="machine-readable output")
 
 
@@ -127,11 +117,24 @@ def infer_structure(args: argparse.Namespace, controller: dict[str, float]) -> C
     )
 
 
-def plant_overrides(args: argparse.Namespace) -> dict[str, float]:
-    """The ``--params FILE`` values, then the ``--param`` assignments over them, by name."""
+def plant_overrides(
+    args: argparse.Namespace, kind: str | None = None, exclude: tuple[str, ...] = ()
+) -> dict[str, float]:
+    """The ``--params FILE`` values (those model ``kind`` reads, default ``args.kind``; not
+    ``exclude``, a study's design variables), then the ``--param`` assignments over them."""
     path = getattr(args, "params", None)
-    from_file = file_overrides(path, kind=getattr(args, "kind", None)) if path else {}
-    return {**from_file, **parse_assignments(args.param)}
+    kind = kind if kind is not None else getattr(args, "kind", None)
+    from_file = file_overrides(path, kind=kind, exclude=exclude) if path else {}
+    return {**from_file, **parse_assignments(getattr(args, "param", []))}
+
+
+def study_variables(record: object) -> tuple[str, ...]:
+    """The parameter names of a study record's design variables (aliases resolved): what a
+    ``--params`` file does not change in that study's design."""
+    study = record.get("study") if isinstance(record, dict) else None
+    variables = study.get("variables") if isinstance(study, dict) else None
+    names = [v.get("name") for v in variables or () if isinstance(v, dict)]
+    return tuple(DESIGN_ALIASES.get(n, n) for n in names if isinstance(n, str))
 
 
 def add_design_options(parser: argparse.ArgumentParser) -> None:
@@ -140,13 +143,16 @@ def add_design_options(parser: argparse.ArgumentParser) -> None:
     add_design_arguments(parser)
 
 
-def design_values(args: argparse.Namespace) -> tuple[dict[str, float], dict[str, float]]:
-    """(plant values, controller values) of ``--param``, ``--design`` and ``--servo-damping``.
+def design_values(
+    args: argparse.Namespace, exclude: tuple[str, ...] = ()
+) -> tuple[dict[str, float], dict[str, float]]:
+    """(plant values, controller values) of ``--params`` (not ``exclude``), ``--param``,
+    ``--design`` and ``--servo-damping``.
 
     ``--design`` wins over ``--param`` for a plant parameter given by both.
     """
     plant_design, controller = parse_design(args.design)
-    plant = {**plant_overrides(args), **plant_design}
+    plant = {**plant_overrides(args, exclude=exclude), **plant_design}
     if args.servo_damping is not None:
         controller["servo_damping_ratio"] = args.servo_damping
     return plant, controller

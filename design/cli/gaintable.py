@@ -16,6 +16,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from swashlab.design.cli.arguments import add_parameter_set
 from swashlab.design.cli.numbers import add_at_argument
 from swashlab.design.cli.output import print_json, table
 from swashlab.models.errors import BadInput, SwashlabError
@@ -37,6 +38,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument("file", help="study file (TOML) with a [schedule] table")
     run.add_argument("--quick", action="store_true", help="quick_starts at the first point")
     run.add_argument("--json", action="store_true", help="the whole record as JSON")
+    add_parameter_set(
+        run,
+        param=False,
+        wins="the study's [model.parameters], design and scheduling variables win",
+    )
     run.set_defaults(run=_run)
 
     export = sub.add_parser("export", help="write a gain table as CSV, JSON or MATLAB .mat")
@@ -65,14 +71,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     imp.set_defaults(run=import_table)
 
 
-def _precheck(path: str) -> None:
+def _precheck(path: str, parameters: str | None) -> None:
     """The file read and its study tables validated before the table machinery (Optuna,
     CasADi) is imported, so that a bad file is refused in about a second (``load_schedule``
     checks it all again, the ``[schedule]`` table included)."""
     from swashlab.design.records import read_toml
-    from swashlab.design.study.schema import Study, StudyError, parameter_file_overrides
+    from swashlab.design.study.schema import (
+        Study,
+        StudyError,
+        parameter_file_overrides,
+        with_parameter_file,
+    )
 
     data, _ = read_toml(path, "study")
+    if parameters is not None:  # --params FILE in place of the file's [model] parameters
+        data = with_parameter_file(data, parameters)
     if not isinstance(data.get("schedule"), dict):
         raise StudyError(path, "schedule", "missing or not a table (a [schedule] is required)")
     rest = {k: v for k, v in data.items() if k != "schedule"}
@@ -81,11 +94,11 @@ def _precheck(path: str) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    _precheck(args.file)
+    _precheck(args.file, args.params)
     from swashlab.design.gaintable.table import load_schedule, run_schedule
     from swashlab.design.progress import Lines
 
-    scheduled = load_schedule(args.file)
+    scheduled = load_schedule(args.file, args.params)
     record = run_schedule(scheduled, quick=args.quick, progress=Lines(sys.stderr))
     if args.json:
         print_json(record)

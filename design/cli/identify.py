@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
 
+from swashlab.design.cli.arguments import add_no_progress
 from swashlab.design.cli.numbers import add_number
 from swashlab.design.cli.output import print_json, table
 
@@ -30,15 +32,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--out", default=None, help="output folder (default: the file's results)")
     parser.add_argument("--json", action="store_true", help="print the record as JSON")
+    add_no_progress(parser, "each candidate structure and IPOPT start")
     parser.set_defaults(run=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
+    from swashlab.design.progress import SILENT, Lines
+
+    progress = SILENT if args.no_progress else Lines(sys.stderr)  # lines after the checks
     from swashlab.design.identify.record import record_data, write_log_outputs, write_outputs
     from swashlab.design.identify.run import LogIdentification, identify
 
-    outcome = identify(args.file, next_count=args.next_tests)
+    outcome = identify(args.file, next_count=args.next_tests, progress=progress)
     folder = Path(args.out).resolve() if args.out else outcome.results_dir
+    progress.note(f"identify: writing the parameter set, record and report to {folder}")
     if isinstance(outcome, LogIdentification):
         return _log_result(outcome, write_log_outputs(outcome, folder), args.json)
     paths = write_outputs(outcome, folder)
@@ -97,15 +104,11 @@ def _run(args: argparse.Namespace) -> int:
 
 def _log_result(outcome, paths: dict[str, Path], as_json: bool) -> int:
     fit = outcome.fit
-    if as_json:
-        print_json(
-            {
-                "values": fit.values,
-                "intervals_95": fit.intervals,
-                "status": fit.status,
-                "outputs": {k: str(v) for k, v in paths.items()},
-            }
-        )
+    if as_json:  # the record (every candidate structure), as for a response fit
+        from swashlab.design.identify.record import log_record_data
+
+        outputs = {k: str(v) for k, v in paths.items()}
+        print_json({**log_record_data(outcome), "status": fit.status, "outputs": outputs})
         return 0
     units = {f.name: f.unit for f in outcome.problem.free}
     print(

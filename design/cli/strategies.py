@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from swashlab.design.cli.arguments import add_choice
 from swashlab.design.cli.common import add_param_arguments, plant_overrides
 from swashlab.design.cli.numbers import add_number
 from swashlab.design.cli.output import number, print_json, table
@@ -46,11 +47,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "damping ratio of the eq. 4.3 servo (7 as printed, 0.7 intended)",
         default=7.0,
     )
-    parser.add_argument(
+    add_choice(
+        parser,
         "--feedback-actuator",
-        choices=("servo", "ideal"),
-        default="servo",
-        help="the actuator that feeds the SCA back: servo (eq. 4.3, the default) or ideal",
+        ("servo", "ideal"),
+        "the actuator that feeds the SCA back: servo (eq. 4.3) or ideal",
     )
     parser.add_argument(
         "--plot",

@@ -37,15 +37,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     run.add_argument(
         "--workers",
         type=int,
-        default=1,
-        help="search with N local processes on the study's storage (default 1)",
+        default=None,
+        help="N local worker processes on the study's storage: the search, the IPOPT starts"
+        " and one record shared (default: one process, no sharing)",
     )
     run.set_defaults(run=_run)
     worker = commands.add_parser(
-        "worker", help="one more search worker on a study's storage (any machine reaching it)"
+        "worker", help="one more worker on a study's storage (any machine reaching it)"
     )
     worker.add_argument("file", help="study file (TOML)")
     worker.add_argument("--quick", action="store_true", help="the study's reduced budget")
+    worker.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     worker.add_argument(
         "--slot", type=int, default=1, help="preferred worker slot (its sampler stream)"
     )
@@ -76,14 +78,16 @@ def _run(args: argparse.Namespace) -> int:
     progress.note(f"study {study.study.name}: {study.optimizer.method}; loading the solvers")
     from swashlab.design.study.run import run_study
 
-    if args.workers != 1:
+    accept = None
+    if study.acceptance is not None:
+        from swashlab.design.verify.nonlinear import accept_design as accept
+    if args.workers is not None:
         from swashlab.design.study.workers import run_workers
 
-        record = run_workers(study, args.workers, quick=args.quick, progress=progress)
+        record = run_workers(
+            study, args.workers, quick=args.quick, progress=progress, accept=accept
+        )
     else:
-        accept = None
-        if study.acceptance is not None:
-            from swashlab.design.verify.nonlinear import accept_design as accept
         record = run_study(study, quick=args.quick, progress=progress, accept=accept)
     progress.note(f"study {study.study.name}: done in {record['seconds']:.1f} s")
     _print_summary(record)
@@ -95,11 +99,21 @@ def _worker(args: argparse.Namespace) -> int:
     from swashlab.design.study.workers import run_worker
 
     study = load_study(args.file)
-    done = run_worker(study, quick=args.quick, slot=args.slot)
-    print(
-        f"worker slot {done['slot']}: {done['trials_complete']} trials complete in the study,"
-        f" {done['trials_failed']} failed"
-    )
+    progress = SILENT if args.no_progress else Lines(sys.stderr)
+    accept = None
+    if study.acceptance is not None:
+        from swashlab.design.verify.nonlinear import accept_design as accept
+    done = run_worker(study, quick=args.quick, slot=args.slot, progress=progress, accept=accept)
+    if done["record"] is not None:
+        print(f"worker slot {done['slot']}: wrote the record {study.results_dir / 'result.json'}")
+    else:
+        from swashlab.design.optimise.tasks import holder_text
+
+        by = done["written_by"]
+        print(
+            f"worker slot {done['slot']}: the record was written by {holder_text(by)}:"
+            f" {by.get('record', '')}"
+        )
     return 0
 
 

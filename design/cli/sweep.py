@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
+from swashlab.design.cli.arguments import add_no_progress, add_parameter_set
 from swashlab.design.cli.numbers import add_number
 from swashlab.design.cli.output import print_json, table
 from swashlab.design.limits import RANGES
@@ -28,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=int,
         help="override [sweep] samples (sobol, lhs, montecarlo)",
     )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_no_progress(parser, "chunks done, samples/s, worst cases, ETA")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument(
         "--heatmap",
@@ -77,6 +79,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=[],
         help="change one design value (K_ls=0.3, K_P=1.2, blade_mass=45, ...); repeatable",
     )
+    add_parameter_set(parser, param=False, wins="the design's own values and --set win")
     parser.set_defaults(run=_run)
 
 
@@ -109,17 +112,24 @@ def _check_counts(args: argparse.Namespace) -> None:
             raise BadInput(f"--{name}: at most {most}, got {value}")
 
 
-def _precheck(path: str, design: dict | None) -> None:
-    """The file read and its tables validated before the sweep engine (CasADi, SciPy) is
-    imported, so that a bad file is refused in about a second (``load_sweep`` checks again)."""
+def _precheck(path: str, design: dict | None, parameters: str | None) -> None:
+    """The file read, its tables and its parameter set (``--params`` or ``[model]
+    parameters``) validated before the sweep engine (CasADi, SciPy) is imported, so that a bad
+    file is refused in about a second (``load_sweep`` checks again)."""
     from swashlab.design.records import read_toml
     from swashlab.design.robustness.sweep.schema import SweepFile, issue_message
     from swashlab.design.study.validation import validate_file
+    from swashlab.models.parameter_files import read_parameter_file
 
     data, _ = read_toml(path, "sweep")
     if design is not None and isinstance(data, dict):
         data = {**data, "design": design}
-    validate_file(SweepFile, data, str(path), "sweep", issue_message)
+    if parameters is not None and isinstance(data, dict):
+        data = {**data, "model": {"parameters": parameters}}
+    plan = validate_file(SweepFile, data, str(path), "sweep", issue_message)
+    if plan.model is not None:
+        folder = Path() if parameters is not None else Path(path).parent
+        read_parameter_file(folder / plan.model.parameters)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -132,10 +142,13 @@ def _run(args: argparse.Namespace) -> int:
     elif args.row:
         raise BadInput("--row: only with --table")
     overrides = _overrides(args.set)
-    _precheck(args.file, design)
+    _precheck(args.file, design, args.params)
+    from swashlab.design.progress import SILENT, Lines
+
+    progress = SILENT if args.no_progress else Lines(sys.stderr)  # lines after the checks
     from swashlab.design.robustness import sweep as sw
 
-    sweep = sw.load_sweep(args.file, design=design, overrides=overrides)
+    sweep = sw.load_sweep(args.file, design=design, overrides=overrides, parameters=args.params)
     if args.samples is not None:
         sweep = sweep.with_samples(args.samples)
     heatmap = sw.check_heatmap(sweep, args.heatmap) if args.heatmap else None
@@ -147,7 +160,7 @@ def _run(args: argparse.Namespace) -> int:
     else:
         summary = sw.run_sweep(
             sweep,
-            progress=not args.no_progress,
+            progress=progress,
             heatmap=heatmap,
             engine=args.engine,
             chunk=args.chunk,

@@ -3,9 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import TYPE_CHECKING
 
-from swashlab.design.cli.common import add_design_arguments, infer_structure, parse_design
+from swashlab.design.cli.arguments import add_no_progress, add_parameter_set
+from swashlab.design.cli.common import (
+    add_design_arguments,
+    infer_structure,
+    parse_design,
+    plant_overrides,
+    study_variables,
+)
 from swashlab.design.cli.numbers import add_number
 from swashlab.design.cli.output import print_json, table
 from swashlab.design.limits import stroke_range
@@ -13,8 +21,7 @@ from swashlab.design.loop.controller import ControllerParameters
 from swashlab.design.loop.design import Design
 from swashlab.models import KINDS
 from swashlab.models.errors import BadInput
-from swashlab.models.parameter_files import file_overrides
-from swashlab.models.parameters import parse_assignments, thesis
+from swashlab.models.parameters import thesis
 
 if TYPE_CHECKING:  # the rig and its sources load SciPy and more: imported when used
     from swashlab.design.verify import Verification
@@ -32,15 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--kind", choices=KINDS, default="3mass", help="model for --design")
     add_design_arguments(parser)
-    parser.add_argument(
-        "--param", action="append", default=[], metavar="NAME=VALUE", help="override a parameter"
-    )
-    parser.add_argument(
-        "--params",
-        default=None,
-        metavar="FILE",
-        help="a parameter-set file (e.g. from `swashlab identify`); --param wins",
-    )
+    add_parameter_set(parser)
     add_number(
         parser,
         "--amplitude",
@@ -49,13 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=0.01,
     )
     parser.add_argument("--json", action="store_true", help="machine-readable output")
+    add_no_progress(parser, "each sine and check: its time and result")
     parser.set_defaults(run=_verify)
-
-
-def _overrides(args: argparse.Namespace, kind: str) -> dict[str, float]:
-    """``--params FILE`` values (those ``kind`` reads), then ``--param`` over them."""
-    from_file = file_overrides(args.params, kind=kind) if args.params else {}
-    return {**from_file, **parse_assignments(args.param)}
 
 
 def _design(args: argparse.Namespace) -> tuple[Design, str]:
@@ -69,7 +63,9 @@ def _design(args: argparse.Namespace) -> tuple[Design, str]:
         if args.param or args.params:
             design = Design(
                 design.kind,
-                design.params.replace(**_overrides(args, design.kind)),
+                design.params.replace(
+                    **plant_overrides(args, design.kind, study_variables(record))
+                ),
                 design.structure,
                 design.controller,
             )
@@ -77,7 +73,7 @@ def _design(args: argparse.Namespace) -> tuple[Design, str]:
     if not args.design:
         raise BadInput("verify: give a study file, a result or --design")
     plant, controller = parse_design(args.design)
-    params = thesis(**{**_overrides(args, args.kind), **plant})
+    params = thesis(**{**plant_overrides(args), **plant})
     values = ControllerParameters.default().replace(**controller)
     return Design(args.kind, params, infer_structure(args, controller), values), "--design"
 
@@ -118,9 +114,13 @@ def _verify(args: argparse.Namespace) -> int:
     stroke_range(design.params.piston_half_stroke, amplitude=True).check(
         "--amplitude", args.amplitude
     )
+    from swashlab.design.progress import SILENT, Lines
+
+    progress = SILENT if args.no_progress else Lines(sys.stderr)
+    progress.note(f"verify the {label} ({design.kind}): loading the rig")
     from swashlab.design.verify import verify_design
 
-    v = verify_design(design, amplitude_m=args.amplitude)
+    v = verify_design(design, amplitude_m=args.amplitude, progress=progress)
     if args.json:
         print_json({"design": label, **v.to_dict()})
         return 0

@@ -74,6 +74,7 @@ from swashlab.design.study.schema import (
     StudyError,
     parameter_file_overrides,
     read_toml,
+    with_parameter_file,
 )
 from swashlab.design.study.validation import FieldIssue, bounded
 from swashlab.models.errors import BadInput, MissingFile
@@ -309,17 +310,28 @@ def _check(study: Study, schedule: Schedule, source: str) -> None:
             raise StudyError(source, where, problem) from None
 
 
-def load_schedule(path: str | Path) -> ScheduledStudy:
-    """Read and validate a scheduled study file; every problem is one :class:`StudyError`."""
+def load_schedule(path: str | Path, parameters: str | Path | None = None) -> ScheduledStudy:
+    """Read and validate a scheduled study file; every problem is one :class:`StudyError`.
+
+    ``parameters`` (``table run --params FILE``) is a parameter set under the study: it
+    replaces the file's ``[model] parameters = "FILE"``; the study's inline
+    ``[model.parameters]``, design variables and scheduling variable win over it."""
     label, file = str(path), Path(path)
     data, raw = read_toml(path, "study")
-    if isinstance(data.get("model"), dict) and isinstance(data["model"].get("parameters"), str):
+    schedule = data.get("schedule")
+    variable = schedule.get("variable") if isinstance(schedule, dict) else None
+    exclude = (variable,) if isinstance(variable, str) else ()  # set per point
+    if parameters is not None:
+        data = with_parameter_file(data, parameters, exclude=exclude)
+    elif isinstance(data.get("model"), dict) and isinstance(data["model"].get("parameters"), str):
         data = parameter_file_overrides(data, file.parent)  # [model] parameters = "FILE"
-        schedule = data.get("schedule")
-        if isinstance(schedule, dict) and isinstance(schedule.get("variable"), str):
-            data["model"]["parameters"].pop(schedule["variable"], None)  # set per point
+        for name in exclude:
+            data["model"]["parameters"].pop(name, None)
     scheduled = ScheduledStudy.from_dict(data, source=label, base_dir=file.parent)
-    scheduled.study._file_hash = hashlib.sha256(raw).hexdigest()
+    digest = hashlib.sha256(raw)
+    if parameters is not None:  # another plant: not the plain file's results
+        digest.update(b"parameters:" + hashlib.sha256(Path(parameters).read_bytes()).digest())
+    scheduled.study._file_hash = digest.hexdigest()
     return scheduled
 
 

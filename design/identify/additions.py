@@ -60,13 +60,6 @@ class FreeParameter:
         return self.to_theta(self.low), self.to_theta(self.high)
 
 
-def _parameter(
-    name: str, unit: str, meaning: str, low: float, high: float, initial: float, log: bool = False
-) -> FreeParameter:
-    """An addition's parameter with its default bounds and start value."""
-    return FreeParameter(name, unit, low, high, initial, log, meaning)
-
-
 @dataclass(frozen=True)
 class Addition:
     """A named addition: where it sits, whether it is inside the FCA loop, its parameters."""
@@ -77,51 +70,31 @@ class Addition:
     parameters: tuple[FreeParameter, ...]
 
 
+_PLACEMENTS = (  # addition, where it sits, inside the FCA loop
+    ("delay", "pilot path or logging (outside the loop)", False),
+    ("pilot_lag", "pilot-input actuator, first order (outside the loop)", False),
+    ("pilot_lag2", "pilot-input actuator, second order (outside the loop)", False),
+    ("measurement_lag", "position measurement, first order (outside the loop)", False),
+    ("measurement_gain", "position measurement calibration (outside the loop)", False),
+    ("valve_lag", "main control valve spool, first order (inside the loop)", True),
+)
+_PARAMETERS = (  # addition: parameter, unit, default bounds, start value, log scaling, meaning
+    ("delay", "delay_s", "s", 0.0, 0.05, 0.005, False, "pure delay τ"),
+    ("pilot_lag", "pilot_lag_s", "s", 0.0, 0.05, 0.005, False, "PIA time constant"),
+    ("pilot_lag2", "pilot_frequency_hz", "Hz", 2.0, 200.0, 20.0, True, "PIA natural frequency"),
+    ("pilot_lag2", "pilot_damping", "-", 0.1, 3.0, 0.7, True, "PIA damping ratio"),
+    ("measurement_lag", "measurement_lag_s", "s", 0.0, 0.05, 0.005, False, "sensor time constant"),
+    ("measurement_gain", "measurement_gain", "-", 0.8, 1.2, 1.0, False, "sensor gain error"),
+    ("valve_lag", "valve_lag_s", "s", 0.0, 0.05, 0.005, False, "spool time constant"),
+)
 ADDITIONS: dict[str, Addition] = {
-    a.name: a
-    for a in (
-        Addition(
-            "delay",
-            "pilot path or logging (outside the loop)",
-            False,
-            (_parameter("delay_s", "s", "pure delay τ", 0.0, 0.05, 0.005),),
-        ),
-        Addition(
-            "pilot_lag",
-            "pilot-input actuator, first order (outside the loop)",
-            False,
-            (_parameter("pilot_lag_s", "s", "PIA time constant", 0.0, 0.05, 0.005),),
-        ),
-        Addition(
-            "pilot_lag2",
-            "pilot-input actuator, second order (outside the loop)",
-            False,
-            (
-                _parameter(
-                    "pilot_frequency_hz", "Hz", "PIA natural frequency", 2.0, 200.0, 20.0, True
-                ),
-                _parameter("pilot_damping", "-", "PIA damping ratio", 0.1, 3.0, 0.7, True),
-            ),
-        ),
-        Addition(
-            "measurement_lag",
-            "position measurement, first order (outside the loop)",
-            False,
-            (_parameter("measurement_lag_s", "s", "sensor time constant", 0.0, 0.05, 0.005),),
-        ),
-        Addition(
-            "measurement_gain",
-            "position measurement calibration (outside the loop)",
-            False,
-            (_parameter("measurement_gain", "-", "sensor gain error", 0.8, 1.2, 1.0),),
-        ),
-        Addition(
-            "valve_lag",
-            "main control valve spool, first order (inside the loop)",
-            True,
-            (_parameter("valve_lag_s", "s", "spool time constant", 0.0, 0.05, 0.005),),
-        ),
+    name: Addition(
+        name,
+        placement,
+        in_loop,
+        tuple(FreeParameter(*row[1:]) for row in _PARAMETERS if row[0] == name),
     )
+    for name, placement, in_loop in _PLACEMENTS
 }
 
 

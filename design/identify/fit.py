@@ -15,6 +15,7 @@ the others uniform in the θ box, seeded). At the optimum:
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -24,9 +25,17 @@ import numpy as np
 from scipy.special import stdtrit
 
 from swashlab.design.identify.response import Structure
+from swashlab.design.progress import SILENT, Progress
 from swashlab.models.errors import BadInput
 
-__all__ = ["CONDITION_LIMIT", "BodeProblem", "FitResult", "Unidentifiable", "pack"]
+__all__ = [
+    "CONDITION_LIMIT",
+    "BodeProblem",
+    "FitResult",
+    "Unidentifiable",
+    "pack",
+    "start_line",
+]
 
 CONDITION_LIMIT = 1e6
 """Largest accepted condition number of the weighted Jacobian in θ (1e6: a direction a million
@@ -65,6 +74,18 @@ class FitResult:
     @property
     def s2(self) -> float:
         return self.rss / (self.n - self.k) if self.n > self.k else float("nan")
+
+
+def start_line(
+    label: str, i: int, n: int, status: str, iterations: int, cost: float, seconds: float
+) -> str:
+    """The progress line of one IPOPT start of candidate ``label``: i of n, its status,
+    iterations, cost (IPOPT's objective; ½ the weighted residual sum of squares of a Bode
+    fit) and time [s]."""
+    return (
+        f"identify {label}: ipopt start {i} of {n}: {status}, {iterations} iterations, "
+        f"cost {cost:.6g} ({seconds:.1f} s)"
+    )
 
 
 @dataclass(eq=False)
@@ -153,9 +174,11 @@ class BodeProblem:
         *,
         starts: int = 4,
         seed: int = 0,
+        progress: Progress = SILENT,
     ) -> FitResult:
         """Fit from ``starts`` starts; the best objective wins. ``data`` packs the measured
-        amplitudes [dB], lags [deg] and their σ (see :func:`pack`)."""
+        amplitudes [dB], lags [deg] and their σ (see :func:`pack`). ``progress`` hears one
+        line per start: its IPOPT status, iterations and cost."""
         structure = self.structure
         lo, hi = structure.theta_bounds()
         theta0 = np.clip(structure.theta0(), lo, hi)
@@ -163,10 +186,23 @@ class BodeProblem:
         rng = np.random.default_rng(seed)
         guesses = [theta0] + [rng.uniform(lo, hi) for _ in range(max(starts, 1) - 1)]
         results = []
-        for guess in guesses:
+        for i, guess in enumerate(guesses, start=1):
+            began = time.perf_counter()
             sol = self.solver(x0=guess, p=data, lbx=lo, ubx=hi)
-            status = self.solver.stats()["return_status"]
+            stats = self.solver.stats()
+            status = stats["return_status"]
             results.append((float(sol["f"]), np.array(sol["x"]).ravel(), status))
+            progress.note(
+                start_line(
+                    structure.label,
+                    i,
+                    len(guesses),
+                    status,
+                    int(stats["iter_count"]),
+                    float(sol["f"]),
+                    time.perf_counter() - began,
+                )
+            )
         best_f, theta, status = min(results, key=lambda r: r[0])
         at_best = sum(1 for f, _, _ in results if f <= best_f * (1 + 1e-6) + 1e-12)
         condition, rank = self.check_identifiable(theta, data)

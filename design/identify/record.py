@@ -32,7 +32,13 @@ from swashlab.models.parameter_files import (
 )
 from swashlab.models.parameters import PlantParameters
 
-__all__ = ["datasheet_text", "record_data", "write_log_outputs", "write_outputs"]
+__all__ = [
+    "datasheet_text",
+    "log_record_data",
+    "record_data",
+    "write_log_outputs",
+    "write_outputs",
+]
 
 
 def _source(outcome: Identification) -> str:
@@ -61,6 +67,19 @@ def datasheet_text(outcome: Identification) -> str:
     return render_parameter_file(params, entries, additions, meta)
 
 
+def _fit_statistics(f: Any) -> dict[str, Any]:
+    """A fit's weighted residual sum, counts, information criteria and Jacobian condition (the
+    record entries shared by response and time-domain candidates, in record order)."""
+    return {
+        "rss_weighted": f.rss,
+        "n": f.n,
+        "k": f.k,
+        "aic": f.aic,
+        "bic": f.bic,
+        "jacobian_condition": f.condition,
+    }
+
+
 def _candidate_data(c: Candidate) -> dict[str, Any]:
     f = c.fit
     return {
@@ -71,12 +90,7 @@ def _candidate_data(c: Candidate) -> dict[str, Any]:
         "values": f.values,
         "intervals_95": {k: list(v) for k, v in f.intervals.items()},
         "correlation": f.correlation,
-        "rss_weighted": f.rss,
-        "n": f.n,
-        "k": f.k,
-        "aic": f.aic,
-        "bic": f.bic,
-        "jacobian_condition": f.condition,
+        **_fit_statistics(f),
         "jacobian_rank": f.rank,
         "ipopt_status": f.status,
         "starts": f.starts,
@@ -161,12 +175,7 @@ def _log_candidate_data(c: LogCandidate) -> dict[str, Any]:
         "in_loop": any(ADDITIONS[a].in_loop for a in c.additions),
         "values": f.values,
         "intervals_95": {k: list(v) for k, v in f.intervals.items()},
-        "rss_weighted": f.rss,
-        "n": f.n,
-        "k": f.k,
-        "aic": f.aic,
-        "bic": f.bic,
-        "jacobian_condition": f.condition,
+        **_fit_statistics(f),
         "ipopt_status": f.status,
         "start_statuses": list(f.start_statuses),
         "starts_at_best": f.starts_at_best,
@@ -175,28 +184,12 @@ def _log_candidate_data(c: LogCandidate) -> dict[str, Any]:
     }
 
 
-def write_log_outputs(outcome: LogIdentification, folder: Path) -> dict[str, Path]:
-    """The datasheet, record and a short report of a time-domain fit."""
+def log_record_data(outcome: LogIdentification) -> dict[str, Any]:
+    """The record of a time-domain fit (what ``record.json`` holds and ``identify --json``
+    prints): provenance, the selected fit and every candidate structure."""
     fit, log = outcome.fit, outcome.log
-    source = f"identified from {Path(log.path).name} (sha256 {log.sha256})"
-    units = {f.name: f.unit for f in outcome.problem.free}
-    plant_names = set(PlantParameters.names())
-    entries: dict[str, ParameterEntry] = {}
-    additions: dict[str, ParameterEntry] = {}
-    for name, value in fit.values.items():
-        entry = ParameterEntry(value, units[name], source, fit.intervals[name])
-        (entries if name in plant_names else additions)[name] = entry
     label = "+".join(outcome.problem.additions) or "none"
-    in_loop = any(ADDITIONS[a].in_loop for a in outcome.problem.additions)
-    meta = {
-        "source": source,
-        "identification": f"{outcome.spec_path.name} (sha256 {outcome.spec_sha256})",
-        "model": f"{outcome.problem.kind} {outcome.problem.hydraulics}, time domain, "
-        f"additions: {label}",
-        "in_loop_addition": str(in_loop).lower(),
-    }
-    params = outcome.base.replace(**{k: v for k, v in fit.values.items() if k in plant_names})
-    record = {
+    return {
         "kind": "swashlab identification (time domain)",
         "name": outcome.spec.identify.name,
         "provenance": {
@@ -232,6 +225,30 @@ def write_log_outputs(outcome: LogIdentification, folder: Path) -> dict[str, Pat
         "pade_order": PADE_ORDER,
         "candidates": [_log_candidate_data(c) for c in outcome.candidates],
     }
+
+
+def write_log_outputs(outcome: LogIdentification, folder: Path) -> dict[str, Path]:
+    """The datasheet, record and a short report of a time-domain fit."""
+    fit, log = outcome.fit, outcome.log
+    source = f"identified from {Path(log.path).name} (sha256 {log.sha256})"
+    units = {f.name: f.unit for f in outcome.problem.free}
+    plant_names = set(PlantParameters.names())
+    entries: dict[str, ParameterEntry] = {}
+    additions: dict[str, ParameterEntry] = {}
+    for name, value in fit.values.items():
+        entry = ParameterEntry(value, units[name], source, fit.intervals[name])
+        (entries if name in plant_names else additions)[name] = entry
+    label = "+".join(outcome.problem.additions) or "none"
+    in_loop = any(ADDITIONS[a].in_loop for a in outcome.problem.additions)
+    meta = {
+        "source": source,
+        "identification": f"{outcome.spec_path.name} (sha256 {outcome.spec_sha256})",
+        "model": f"{outcome.problem.kind} {outcome.problem.hydraulics}, time domain, "
+        f"additions: {label}",
+        "in_loop_addition": str(in_loop).lower(),
+    }
+    params = outcome.base.replace(**{k: v for k, v in fit.values.items() if k in plant_names})
+    record = log_record_data(outcome)
     rows = "\n".join(
         f"| {n} | {v:.6g} | {units[n]} | [{fit.intervals[n][0]:.6g}, {fit.intervals[n][1]:.6g}] |"
         for n, v in fit.values.items()

@@ -20,6 +20,7 @@ from swashlab.design.identify.fit import BodeProblem, FitResult, pack
 from swashlab.design.identify.response import FreeParameter, Structure, plant_free
 from swashlab.design.identify.spec import IdentifySpec, load_identify
 from swashlab.design.identify.time_domain import TimeFit, TimeProblem
+from swashlab.design.progress import SILENT, Progress
 from swashlab.models.errors import BadInput, FileError
 from swashlab.models.parameter_files import read_parameter_file
 from swashlab.models.parameters import PlantParameters, thesis
@@ -139,14 +140,29 @@ def prepare(
     return spec, Path(path).resolve(), sha, base, fit_data, validation
 
 
-def identify(path: str | Path, *, next_count: int = 0) -> Identification | LogIdentification:
+def _begin(spec: IdentifySpec, progress: Progress) -> None:
+    progress.note(
+        f"identify {spec.identify.name}: {len(spec.candidate_additions())} candidate "
+        f"structures, {spec.identify.starts} IPOPT starts each"
+    )
+
+
+def _candidate_line(i: int, n: int, label: str, k: int, starts: int) -> str:
+    return f"identify: candidate {i} of {n}: {label} ({k} free parameters, {starts} starts)"
+
+
+def identify(
+    path: str | Path, *, next_count: int = 0, progress: Progress = SILENT
+) -> Identification | LogIdentification:
     """Fit every candidate of the file, select one, propose ``next_count`` tests; a file
-    with a time log instead fits it in the time domain (:func:`identify_log`)."""
+    with a time log instead fits it in the time domain (:func:`identify_log`). ``progress``
+    hears each candidate structure, each IPOPT start (status, iterations, cost) and each
+    candidate's outcome; silent by default."""
     spec, spec_path, sha, base, fit_data, validation = prepare(path)
     if fit_data is None:
         if next_count:
             raise BadInput("--next-tests: proposes tests from Bode fits, not from a time log")
-        return identify_log(spec, spec_path, sha, base)
+        return identify_log(spec, spec_path, sha, base, progress)
     candidates: list[Candidate] = []
     data = _data_vector(spec, fit_data)
     problems = []
@@ -159,9 +175,24 @@ def identify(path: str | Path, *, next_count: int = 0) -> Identification | LogId
         structure = problem.structure
         lo, hi = structure.theta_bounds()
         problem.check_identifiable(np.clip(structure.theta0(), lo, hi), data)
-    for problem in problems:
-        result = problem.fit(data, starts=spec.identify.starts, seed=spec.identify.seed)
-        candidates.append(_candidate(spec, result, fit_data, validation))
+    _begin(spec, progress)  # after every check: a refusal stays one line
+    starts = spec.identify.starts
+    for i, problem in enumerate(problems, start=1):
+        free = len(problem.structure.free)
+        progress.note(_candidate_line(i, len(problems), problem.structure.label, free, starts))
+        result = problem.fit(data, starts=starts, seed=spec.identify.seed, progress=progress)
+        candidate = _candidate(spec, result, fit_data, validation)
+        candidates.append(candidate)
+        val = candidate.validation_error
+        shown = (
+            ""
+            if val is None
+            else f", validation max {np.abs(val[0]).max():.3f} dB / {np.abs(val[1]).max():.2f}°"
+        )
+        progress.note(
+            f"identify {problem.structure.label}: {result.status}, AIC {result.aic:.2f}, "
+            f"BIC {result.bic:.2f}{shown}"
+        )
     selected = _select(spec.identify.selection, candidates)
     default = Structure(spec.model.kind, base, (), ())
     default_fit = _error(default, np.zeros(0), fit_data)
@@ -180,6 +211,7 @@ def identify(path: str | Path, *, next_count: int = 0) -> Identification | LogId
     )
     if next_count > 0:
         nt = spec.next_tests
+        progress.note(f"identify: proposing {next_count} next tests (D-optimal)")
         outcome.proposals = next_tests(
             outcome.best.fit,
             next_count,
@@ -276,7 +308,11 @@ def _log_signals(spec: IdentifySpec, log: TimeLog, used: int):
 
 
 def identify_log(
-    spec: IdentifySpec, spec_path: Path, sha: str, base: PlantParameters
+    spec: IdentifySpec,
+    spec_path: Path,
+    sha: str,
+    base: PlantParameters,
+    progress: Progress = SILENT,
 ) -> LogIdentification:
     """Fit every candidate structure of the file to its time log (uniform sampling, from
     rest), ``starts`` starts each; select by the validation log's error (or AIC/BIC)."""
@@ -292,13 +328,27 @@ def identify_log(
     x_i, f_ext, x_p = _log_signals(spec, log, used)
     sigma = spec.data.sigma_position_m
     candidates: list[LogCandidate] = []
-    for additions in spec.candidate_additions():
-        free = _free_parameters(spec, additions, base)
-        problem = TimeProblem(
-            spec.model.kind, spec.model.hydraulics, base, free, dt, used, m, additions=additions
+    structures = spec.candidate_additions()
+    problems = [  # each checked (an unidentifiable request refused) before any fit
+        TimeProblem(
+            spec.model.kind,
+            spec.model.hydraulics,
+            base,
+            _free_parameters(spec, additions, base),
+            dt,
+            used,
+            m,
+            additions=additions,
         )
+        for additions in structures
+    ]
+    _begin(spec, progress)
+    for i, (additions, problem) in enumerate(zip(structures, problems, strict=True), start=1):
+        label = "+".join(additions) or "none"
+        starts = spec.identify.starts
+        progress.note(_candidate_line(i, len(structures), label, len(problem.free), starts))
         fit = problem.fit(
-            x_i, f_ext, x_p, sigma, starts=spec.identify.starts, seed=spec.identify.seed
+            x_i, f_ext, x_p, sigma, starts=starts, seed=spec.identify.seed, progress=progress
         )
         if fit.status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
             raise FileError(
@@ -315,6 +365,10 @@ def identify_log(
             val_rms = float(np.sqrt(np.mean(error**2)))
             val_rss = float(np.sum((error / sigma) ** 2))
         candidates.append(LogCandidate(additions, problem, fit, val_rms, val_rss))
+        shown = "" if val_rms is None else f", validation RMS {1e6 * val_rms:.2f} µm"
+        progress.note(
+            f"identify {label}: {fit.status}, AIC {fit.aic:.1f}, BIC {fit.bic:.1f}{shown}"
+        )
     rule = spec.identify.selection
     if rule == "validation" and validation is not None:
         selected = int(np.argmin([c.validation_rss for c in candidates]))

@@ -29,7 +29,9 @@ the best objective kept, every start's IPOPT status reported.
 
 from __future__ import annotations
 
+import functools
 import shutil
+import time
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 
@@ -37,8 +39,10 @@ import casadi as ca
 import numpy as np
 
 from swashlab.design.identify.additions import ADDITIONS
-from swashlab.design.identify.fit import CONDITION_LIMIT, Unidentifiable
+from swashlab.design.identify.fit import CONDITION_LIMIT, Unidentifiable, start_line
 from swashlab.design.identify.response import FreeParameter
+from swashlab.design.optimise.ipopt import IterationCallback
+from swashlab.design.progress import SILENT, Progress
 from swashlab.models.parameters import PlantParameters
 from swashlab.models.plants import PlantKind, build
 from swashlab.models.simulation import equilibrium
@@ -579,8 +583,16 @@ class TimeProblem:
             "grad_f": self._callbacks[0],
             "jac_g": self._callbacks[1],
             "hess_lag": self._callbacks[2],
+            "iteration_callback": self.iterations,
         }
         return ca.nlpsol("time_fit", "ipopt", nlp, options)
+
+    @cached_property
+    def iterations(self) -> IterationCallback:
+        """IPOPT's per-iteration callback of :attr:`solver` (a long log's start takes a minute:
+        its iterations are shown)."""
+        nodes = self.n_x * (self.intervals + 1)
+        return IterationCallback(len(self.free) + nodes, nodes, sign=1.0)
 
     def jacobian_check(self, w: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, ...]:
         """(assembled J_r, AD J_r, assembled J_g, AD J_g) at (w, p), dense, for tests."""
@@ -612,9 +624,11 @@ class TimeProblem:
         *,
         starts: int = 1,
         seed: int = 0,
+        progress: Progress = SILENT,
     ) -> TimeFit:
         """Fit θ to the measured x_p [m] with noise σ [m] (multiple shooting, IPOPT), from
-        ``starts`` starts; the best objective is kept, every start's status reported."""
+        ``starts`` starts; the best objective is kept, every start's status reported (and
+        told to ``progress``, one line per start)."""
         n_x, n_int = self.n_x, self.intervals
         u = self._inputs(x_i, f_ext)
         blocks = self._blocks(u)
@@ -623,13 +637,23 @@ class TimeProblem:
         n_w = n_x * (n_int + 1)
         p = np.r_[x_p, blocks.ravel(order="F"), sigma_m]
         results = []
-        for start in self.starts(starts, seed, theta0):
+        label = "+".join(self.additions) or "none"
+        guesses = self.starts(starts, seed, theta0)
+        for i, start in enumerate(guesses, start=1):
+            began = time.perf_counter()
             try:  # nodes on the single-shooting run at the start
                 first = self.initial_state(start, u[:, 0])
                 nodes = np.array(self._run(first, blocks, start)[1])
             except (RuntimeError, np.linalg.LinAlgError):
                 results.append((np.inf, start, "Equilibrium_Not_Found", 0))
+                progress.note(
+                    start_line(label, i, len(guesses), "Equilibrium_Not_Found", 0, np.inf, 0)
+                )
                 continue
+            self.iterations.count = 0
+            self.iterations.listener = functools.partial(
+                _iteration_step, progress, i - 1, f"{label}, start {i} of {len(guesses)}"
+            )
             sol = self.solver(
                 x0=np.r_[start, first, nodes.T.ravel()],
                 p=p,
@@ -642,6 +666,10 @@ class TimeProblem:
             theta = np.array(sol["x"]).ravel()[: len(self.free)]
             results.append(
                 (float(sol["f"]), theta, stats["return_status"], int(stats["iter_count"]))
+            )
+            took = time.perf_counter() - began
+            progress.note(
+                start_line(label, i, len(guesses), *results[-1][2:], results[-1][0], took)
             )
         ok = [i for i, r in enumerate(results) if r[2] in _SUCCESS] or list(range(len(results)))
         best = min(ok, key=lambda i: results[i][0])
@@ -677,3 +705,9 @@ class TimeProblem:
             intervals[f.name] = (min(a, b), max(a, b))
         values = {f.name: f.from_theta(t) for f, t in zip(self.free, theta, strict=True)}
         return TimeFit(values, intervals, theta, rss, n, k, condition, status, iterations)
+
+
+def _iteration_step(progress: Progress, done: int, start: str, k: int, cost: float) -> None:
+    """One IPOPT iteration of a time-domain start, as a progress step (shown at most once a
+    second by the CLI's lines)."""
+    progress.step(done, start=start, iteration=k, cost=cost)

@@ -30,8 +30,8 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-from scipy.stats import qmc
 
+from swashlab.design.analysis import metrics
 from swashlab.design.analysis.evaluation import Design, Evaluation, evaluate
 from swashlab.design.analysis.symbolic import SymbolicDesign
 from swashlab.design.analysis.threads import one_blas_thread
@@ -50,7 +50,7 @@ from swashlab.design.optimise.frequency_nlp import (
     usage_scales,
 )
 from swashlab.design.optimise.screening import sobol_screen
-from swashlab.design.progress import SILENT, Progress
+from swashlab.design.progress import SILENT, Progress, iteration_listener
 from swashlab.models import PlantParameters
 from swashlab.models.units import M3_PER_S_TO_L_PER_MIN
 
@@ -60,6 +60,7 @@ __all__ = [
     "IpoptMultiStart",
     "IpoptResult",
     "IpoptStart",
+    "IterationCallback",
     "MultiModelResult",
     "solve_bandwidth",
     "solve_multi_model",
@@ -182,13 +183,16 @@ def _sample_constraints(sym: SymbolicDesign, problem: BandwidthProblem, w_b, w_u
     return g, lbg, ubg
 
 
-class _Iterations(ca.Callback):
-    """IPOPT's iteration callback: ``listener(iteration, t)`` with t the current crossing
-    variable (worst bandwidth / F_REF), when a listener is set; it only reads the iterate."""
+class IterationCallback(ca.Callback):
+    """IPOPT's iteration callback: ``listener(iteration, sign × f)`` after every iteration,
+    when a listener is set; it only reads the iterate. For the bandwidth NLP ``sign = -1``
+    gives the crossing variable t (worst bandwidth / F_REF); a least-squares fit keeps its
+    cost (``sign = 1``)."""
 
-    def __init__(self, nx: int, ng: int) -> None:
+    def __init__(self, nx: int, ng: int, sign: float = -1.0) -> None:
         ca.Callback.__init__(self)
         self.nx, self.ng = nx, ng
+        self.sign = sign
         self.count = 0
         self.listener: Callable[[int, float], None] | None = None
         self.construct("iterations", {})
@@ -218,7 +222,7 @@ class _Iterations(ca.Callback):
     def eval(self, arg):
         self.count += 1
         if self.listener is not None:
-            self.listener(self.count, -float(arg[ca.nlpsol_out().index("f")]))
+            self.listener(self.count, self.sign * float(arg[ca.nlpsol_out().index("f")]))
         return [0]
 
 
@@ -290,7 +294,7 @@ class _Formulation:
         self.constraints = ConstraintCallback("bandwidth_g", constraints, n_x, len(lbg))
         x = ca.MX.sym("x", n_x)
         nlp = {"x": x, "f": -x[n_z], "g": self.constraints(x)}
-        self.iterations = _Iterations(x.size1(), nlp["g"].size1())
+        self.iterations = IterationCallback(x.size1(), nlp["g"].size1())
         opts = {
             "ipopt.print_level": 0,
             "print_time": False,
@@ -355,25 +359,19 @@ def solve_bandwidth(
     lo, hi = form.lo, form.hi
     points = [np.clip((np.asarray(s, float) - lo) / (hi - lo), 0, 1) for s in starts]
     if n_random:
+        from scipy.stats import qmc  # here: scipy.stats costs ~1 s to import
+
         sobol = qmc.Sobol(len(lo), scramble=True, seed=seed)
         points += list(sobol.random(2 ** math.ceil(math.log2(n_random)))[:n_random])
     results = []
     progress.phase("ipopt", len(points), "starts")
     for number, u0 in enumerate(points, start=1):
-
-        def iteration(k: int, t: float, number: int = number) -> None:
-            progress.step(
-                number - 1,
-                start=f"{number} of {len(points)}",
-                iteration=k,
-                bandwidth=f"{t * F_REF_HZ:.4g} Hz",
-            )
-
-        form.iterations.listener = iteration
+        form.iterations.listener = iteration_listener(
+            progress, number - 1, "bandwidth", scale=F_REF_HZ, start=f"{number} of {len(points)}"
+        )
         z0 = lo + u0 * (hi - lo)
-        design0 = problem.design(z0, form.sym)
-        exact0 = evaluate(design0)
-        if not exact0.stable or not math.isfinite(exact0.channels[problem.output].bandwidth_hz):
+        bw0 = _start_bandwidth_hz(problem.design(z0, form.sym), problem.output)
+        if not math.isfinite(bw0):
             results.append(
                 IpoptStart(
                     tuple(z0),
@@ -389,7 +387,7 @@ def solve_bandwidth(
             )
             progress.note(f"ipopt start {number} of {len(points)}: unstable, skipped")
             continue
-        t0 = exact0.channels[problem.output].bandwidth_hz / F_REF_HZ
+        t0 = bw0 / F_REF_HZ
         started = time.perf_counter()
         u, t, stats = form.run(np.asarray(u0), [t0])
         seconds = time.perf_counter() - started
@@ -430,6 +428,15 @@ def solve_bandwidth(
             )
         )
     return IpoptResult(tuple(results), form.build_seconds)
+
+
+def _start_bandwidth_hz(design: Design, output: str) -> float:
+    """The start's exact bandwidth [Hz] (nan when unstable): the number ``evaluate`` gives as
+    ``channels[output].bandwidth_hz``, without the metrics a start does not need."""
+    ss = design.state_space()
+    if not metrics.is_stable(ss.A):
+        return math.nan
+    return metrics.bandwidth_hz(*ss.channel(output, "x_i"))
 
 
 @dataclass(frozen=True)
@@ -507,10 +514,26 @@ class IpoptMultiStart(Optimiser):
     """
 
     def solve(self, run: Run) -> OptimiserResult:
+        started = time.perf_counter()
+        given, screen_record = self.plan(run)
+        result = solve_bandwidth(
+            run.problem.smooth,
+            starts=given,
+            n_random=0,
+            seed=run.seed,
+            max_iter=run.budget.max_iter,
+            progress=run.progress,
+        )
+        stable = [s.evaluation is not None and s.evaluation.stable for s in result.starts]
+        return self.result(run, result.starts, stable, result.build_seconds, screen_record, started)
+
+    def plan(self, run: Run) -> tuple[list[list[float]], dict | None]:
+        """The starts (design values, in order) and the screen's record (None: no screen):
+        what :meth:`solve` runs, and what workers share as tasks
+        (:mod:`~swashlab.design.optimise.tasks`)."""
         problem, budget, seed = run.problem, run.budget, run.seed
         if problem.smooth is None:
             raise ValueError("ipopt needs the problem's smooth form")
-        started = time.perf_counter()
         given = [list(s) for s in problem.starts[: (budget.starts + 1) // 2]]
         screened = budget.starts - len(given)
         if screened > 0:
@@ -521,14 +544,21 @@ class IpoptMultiStart(Optimiser):
             given += found.best(screened)
             sign = 1.0 if problem.objectives[0].direction == "maximize" else -1.0
             screen_record = found.record(sign)
-        result = solve_bandwidth(
-            problem.smooth,
-            starts=given,
-            n_random=0,
-            seed=seed,
-            max_iter=budget.max_iter,
-            progress=run.progress,
-        )
+        return given, screen_record
+
+    def result(
+        self,
+        run: Run,
+        starts: Sequence[IpoptStart],
+        stable: Sequence[bool],
+        build_seconds: float,
+        screen_record: dict | None,
+        started: float,
+    ) -> OptimiserResult:
+        """The run's result from every start's outcome (``stable``: its end point is stable in
+        the exact check), in the order :meth:`plan` gave the starts."""
+        problem = run.problem
+        result = IpoptResult(tuple(starts), build_seconds)
         record = {
             "method": "ipopt",
             "build_seconds": result.build_seconds,
@@ -537,7 +567,7 @@ class IpoptMultiStart(Optimiser):
         if screen_record is not None:
             record["screen"] = screen_record
         ok = sorted(
-            (s for s in result.starts if s.evaluation is not None and s.evaluation.stable),
+            (s for s, keep in zip(result.starts, stable, strict=True) if keep),
             key=lambda s: -s.bandwidth_hz if math.isfinite(s.bandwidth_hz) else math.inf,
         )
         run.progress.step(len(result.starts))

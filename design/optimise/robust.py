@@ -28,13 +28,12 @@ from typing import Literal
 
 import numpy as np
 from scipy.optimize import brentq
-from scipy.stats import qmc
 
 from swashlab.design.analysis.batch import BatchEvaluator
 from swashlab.design.optimise import base
 from swashlab.design.optimise.base import ConstraintSpec, ObjectiveSpec
 from swashlab.design.optimise.ipopt import IPOPT_SOLVED, BandwidthProblem, solve_multi_model
-from swashlab.design.progress import SILENT, Progress
+from swashlab.design.progress import SILENT, Progress, iteration_listener
 from swashlab.models import PlantParameters
 
 __all__ = [
@@ -69,6 +68,8 @@ def sample_set(
     if vertices:
         rows += [list(corner) for corner in itertools.product(*zip(lo, hi, strict=True))]
     if samples:
+        from scipy.stats import qmc  # here: scipy.stats costs ~1 s to import
+
         count = 2 ** math.ceil(math.log2(samples))
         points = qmc.Sobol(len(names), scramble=True, seed=seed).random(count)[:samples]
         rows += list(lo + points * (hi - lo))
@@ -218,15 +219,9 @@ def exchange_ipopt(
             f"exchange round {number} of at most {EXCHANGE_ROUNDS}: IPOPT on {len(active)} of"
             f" {total} samples"
         )
-
-        def iteration(k: int, worst_hz: float, number: int = number) -> None:
-            progress.step(
-                number - 1,
-                round=f"{number} of at most {EXCHANGE_ROUNDS}",
-                iteration=k,
-                worst=f"{worst_hz:.4g} Hz",
-            )
-
+        iteration = iteration_listener(
+            progress, number - 1, "worst", round=f"{number} of at most {EXCHANGE_ROUNDS}"
+        )
         result = solve_multi_model(
             problem,
             [plant(i) for i in active],

@@ -6,8 +6,8 @@ run, while IPOPT started from the best points of a 4096-point screen reaches the
 every start. So ``optuna+ipopt`` at the quick budget of a nominal problem screens and polishes
 (:class:`~swashlab.design.optimise.combined.SearchThenPolish`), and this module keeps the
 screen's record: how many designs it evaluated, how many were feasible, its best, its cost.
-The ordering (least total violation, then best first objective) is
-:func:`swashlab.design.optimise.search.screen`'s, so the starts are the same.
+:func:`swashlab.design.optimise.search.screen` (IPOPT's starts) takes the best points of this
+screen (least total violation, then best first objective).
 """
 
 from __future__ import annotations

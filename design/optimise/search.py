@@ -7,13 +7,17 @@ the study's results folder (no server; measured here at 3–30 ms a trial agains
 SQLite), or any SQLAlchemy URL (:mod:`swashlab.design.optimise.storage`). Running a study again
 resumes it: completed trials are kept, the RUNNING trials of a dead worker (never a live one's)
 are failed and retried, and the budget counts completed trials; the sampler's random state is
-stored after every batch is asked, so a resumed run draws what the run never stopped draws
-(:class:`OptunaSearch` is the back end). Several workers may share one storage.
+stored after every batch is asked, and the draws of that batch a kill lost are enqueued again
+in draw order at the next start, so a resumed single run is the run never stopped, trial for
+trial (TPE; tests/study/test_kills.py) (:class:`OptunaSearch` is the back end). Several
+workers may share one storage.
 """
 
 from __future__ import annotations
 
 import base64
+import contextlib
+import datetime
 import math
 import time
 import warnings
@@ -23,7 +27,6 @@ from pathlib import Path
 import numpy as np
 import optuna
 from optuna.trial import TrialState
-from scipy.stats import qmc
 
 from swashlab.design.optimise.base import (
     UNSTABLE_PENALTY,
@@ -39,6 +42,7 @@ from swashlab.design.optimise.base import (
     VariableSpec,
     constraint_matrix,
 )
+from swashlab.design.optimise.screening import SCREEN_SAMPLES, sobol_screen
 from swashlab.design.progress import Progress, as_progress
 from swashlab.models import errors
 
@@ -60,8 +64,6 @@ __all__ = [
     "told_values",
     "trial_attrs",
 ]
-
-SCREEN_SAMPLES = 4096
 
 
 def open_storage(storage: str, results_dir: Path):
@@ -146,6 +148,85 @@ def _restore_random_state(study: optuna.Study, slot: int = 0) -> None:
         rng.set_state((kind, keys, pos, has_gauss, gauss))
 
 
+def _ask(study: optuna.Study, distributions: Mapping, slot: int) -> optuna.Trial:
+    """``study.ask(distributions)`` for the worker on ``slot``, the slot written with the trial:
+    a new trial is created with it in one storage write, so a kill never leaves a RUNNING trial
+    of no known worker (which every worker must leave alone for :data:`SLOTLESS_S`, and which
+    held back the budget); a retry popped from the queue carries its original's slot until its
+    own is written."""
+    from swashlab.design.optimise.storage import SLOT_ATTR
+
+    study._thread_local.cached_all_trials = None  # what study.ask does: read the storage anew
+    trial_id = study._pop_waiting_trial_id()
+    if trial_id is None:
+        template = optuna.trial.FrozenTrial(
+            number=-1,
+            state=TrialState.RUNNING,
+            value=None,
+            datetime_start=datetime.datetime.now(),
+            datetime_complete=None,
+            params={},
+            distributions={},
+            user_attrs={},
+            system_attrs={SLOT_ATTR: slot},
+            intermediate_values={},
+            trial_id=-1,
+        )
+        trial_id = study._storage.create_new_trial(study._study_id, template_trial=template)
+    else:
+        study._storage.set_trial_system_attr(trial_id, SLOT_ATTR, slot)
+    trial = optuna.Trial(study, trial_id)
+    for name, distribution in distributions.items():
+        trial._suggest(name, distribution)
+    return trial
+
+
+def _original(trial: optuna.trial.FrozenTrial) -> int:
+    """The number of the draw ``trial`` holds: its own, or that of the trial a retry retries."""
+    return int(trial.system_attrs.get("failed_trial", trial.number))
+
+
+def _is_retry(trial: optuna.trial.FrozenTrial) -> bool:
+    return "failed_trial" in trial.system_attrs or "fixed_params" in trial.system_attrs
+
+
+def _retry_lost(study: optuna.Study, asked: set[int]) -> list[int]:
+    """Enqueue again, in draw order, every draw in ``asked`` (the last sampled batch, whose
+    draws the saved random state has consumed) with no COMPLETE or RUNNING trial; returns them.
+
+    Idempotent, so a kill at any point (between a trial's FAIL and its retry, or while a retry
+    batch is being popped) is repaired by the next start. The WAITING retries of later draws
+    are failed and enqueued again after the lost ones, so the queue, and with it the order in
+    which the draws complete, is the draw order: TPE weighs trials by their order, so the
+    resumed run then sees what the uninterrupted run saw. A draw told ``surplus`` (another
+    worker took its place in the budget) is not retried."""
+    families: dict[int, list[optuna.trial.FrozenTrial]] = {n: [] for n in asked}
+    for t in study.get_trials(deepcopy=False):
+        if _original(t) in families and not _polished(t):
+            families[_original(t)].append(t)
+    held = (TrialState.COMPLETE, TrialState.RUNNING)
+    lost = [
+        n
+        for n, members in sorted(families.items())
+        if members and not any(t.state in held or t.user_attrs.get("surplus") for t in members)
+    ]
+    if not lost:
+        return []
+    waiting = {n for n, m in families.items() if any(t.state == TrialState.WAITING for t in m)}
+    again = sorted({*lost, *(n for n in waiting if n > lost[0])})
+    from swashlab.design.optimise.storage import retry_callback
+
+    retry = retry_callback(max_retry=None)  # a kill is no fault of the design's
+    for n in again:
+        members = sorted(families[n], key=lambda t: t.number)
+        for t in members:
+            if t.state == TrialState.WAITING:
+                with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):
+                    study._storage.set_trial_state_values(t._trial_id, TrialState.FAIL)
+        retry(study, study._storage.get_trial(members[-1]._trial_id))
+    return again
+
+
 def _check_plan(storage, study_name: str, plan: dict[str, str]) -> None:
     try:
         study_id = storage.get_study_id_from_name(study_name)
@@ -210,15 +291,22 @@ def run_optuna(
     if plan is not None and "plan" not in study.user_attrs:
         study.set_user_attr("plan", dict(plan))
     name_metrics(study, objectives, constraints)
-    asked = set(_stored_state(study, slot)["asked"])
+    numbered = {t.number: t for t in study.get_trials(deepcopy=False)}
+    asked = {  # the draws of the last sampled batch (older records may hold retries' numbers)
+        _original(numbered[n]) if n in numbered else n for n in _stored_state(study, slot)["asked"]
+    }
 
-    def drawn_again(trial) -> bool:  # asked after the last saved state: the sampler redraws it
+    def not_retried_here(trial) -> bool:  # this slot's draws: asked after the last saved state
+        # (the sampler draws them again) or in it (_retry_lost enqueues them in draw order);
+        # any worker's trial killed while asked (a parameter missing): never evaluated, drawn anew
+        if len(trial.params) < len(variables):
+            return True
         mine = trial.system_attrs.get(SLOT_ATTR, slot) == slot  # no slot yet: killed at once
-        retry = "fixed_params" in trial.system_attrs
-        return mine and not retry and trial.number not in asked
+        return mine and (not _is_retry(trial) or _original(trial) in asked)
 
     # no start-up cleanup of live workers' trials: only dead ones (no lease: this one alone)
-    fail_stale(study, lease, drawn_again, takeover=True)
+    fail_stale(study, lease, not_retried_here, takeover=True)
+    _retry_lost(study, asked)
     _restore_random_state(study, slot)
     distributions = {v.name: v.distribution() for v in variables}
     names = [v.name for v in variables]
@@ -230,7 +318,7 @@ def run_optuna(
     tally = _Tally(objectives, [t for t in study.get_trials(deepcopy=False) if t.values])
     while True:
         if lease is not None:  # a trial without a slot is this slot's earlier life's or
-            fail_stale(study, lease, drawn_again)  # another dead worker's: drawn again
+            fail_stale(study, lease, not_retried_here)  # another dead worker's: drawn again
         counts = dict.fromkeys(TrialState, 0)
         for t in study.get_trials(deepcopy=False):
             if t.user_attrs.get("source") != POLISHED_SOURCE:  # not a trial of the budget
@@ -251,13 +339,15 @@ def run_optuna(
         batch = []
         try:
             for _ in range(size):
-                trial = study.ask(distributions)
-                study._storage.set_trial_system_attr(trial._trial_id, SLOT_ATTR, slot)
+                trial = _ask(study, distributions, slot)
                 beat.add(trial._trial_id)
                 batch.append(trial)
-            # saved right after the ask: a kill from here on retries them
-            asked = {t.number for t in batch} | (asked if waiting else set())
-            _save_random_state(study, slot, sorted(asked))
+            # saved right after the ask: a kill from here on retries them (a batch of retries
+            # only draws nothing: the saved state and its draws stay until they complete)
+            drawn = [t.number for t in batch if not _is_retry(t._cached_frozen_trial)]
+            if drawn:
+                asked = set(drawn) | (asked if len(drawn) < len(batch) else set())
+                _save_random_state(study, slot, sorted(asked))
             batch = _within_budget(study, batch, trials, beat)
             if not batch:
                 continue
@@ -279,10 +369,12 @@ def run_optuna(
         except BaseException:
             beat.stop()
             for trial in batch:  # an error (not a kill): fail, and retry what the sampler won't
-                if study._storage.get_trial(trial._trial_id).state == TrialState.RUNNING:
+                frozen = study._storage.get_trial(trial._trial_id)
+                if frozen.state == TrialState.RUNNING:
                     study.tell(trial, state=TrialState.FAIL)
-                    if trial.number in asked:
+                    if not not_retried_here(frozen):
                         retry_callback()(study, study._storage.get_trial(trial._trial_id))
+            _retry_lost(study, asked)
             raise
         progress.step(done + len(batch), study, **tally.shown())
     beat.stop()
@@ -575,15 +667,4 @@ def screen(
     """
     if count <= 0:
         return []
-    low, high = problem.bounds
-    logs = np.array([v.log for v in problem.variables])
-    u = qmc.Sobol(len(low), scramble=True, seed=seed).random(samples)
-    safe_low, safe_high = np.where(logs, low, 1.0), np.where(logs, high, 1.0)
-    log_values = np.exp(np.log(safe_low) + u * (np.log(safe_high) - np.log(safe_low)))
-    values = np.where(logs, log_values, low + u * (high - low))
-    out = problem.evaluator.evaluate(values)
-    violation = np.clip(constraint_matrix(out, problem.constraints), 0.0, None).sum(axis=1)
-    sign = 1.0 if problem.objectives[0].direction == "maximize" else -1.0
-    objective = np.nan_to_num(sign * out[problem.objectives[0].key], nan=-np.inf)
-    order = np.lexsort((-objective, violation))
-    return [list(values[i]) for i in order[:count]]
+    return sobol_screen(problem, seed, samples=samples).best(count)

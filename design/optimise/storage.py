@@ -25,6 +25,7 @@ import os
 import re
 import socket
 import threading
+import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +37,7 @@ from optuna.trial import TrialState
 from swashlab.models.errors import BadInput
 
 __all__ = [
+    "CLAIM_WAIT_S",
     "CONNECT_TIMEOUT_S",
     "SLOTLESS_S",
     "SLOT_ATTR",
@@ -54,6 +56,9 @@ __all__ = [
 
 CONNECT_TIMEOUT_S = 10
 """A server that does not answer within this is reported (the issue allows 30 s)."""
+CLAIM_WAIT_S = 2.0
+"""PostgreSQL: how long a worker waits for its preferred slot before taking the next free one
+(the server drops a killed worker's advisory lock only once it notices the connection died)."""
 SLOTLESS_S = 5.0
 """A RUNNING trial without a slot this old is dead (a live worker sets it right after ask)."""
 SLOT_ATTR = "swashlab_slot"
@@ -361,6 +366,15 @@ class Lease:
         if self.slot >= 0:
             return self.slot
         slot = self.preferred
+        if self.kind == "postgres":
+            # a killed holder's lock lasts until its server process notices: wait for it, so a
+            # resumed run keeps its slot and with it its sampler stream
+            deadline = time.monotonic() + CLAIM_WAIT_S
+            while time.monotonic() < deadline:
+                if self._try(slot):
+                    self.slot = slot
+                    return slot
+                time.sleep(0.1)
         while True:
             if (self.kind != "none" or slot not in (used or set())) and self._try(slot):
                 self.slot = slot

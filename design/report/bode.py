@@ -63,5 +63,14 @@ def bode_overlay(
     axes[0, -1].legend(fontsize=7, loc="lower left")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    # fixed margins [in] instead of tight_layout, which draws the whole figure once more
+    width, height = fig.get_size_inches()
+    fig.subplots_adjust(
+        left=0.85 / width,
+        right=1.0 - 0.2 / width,
+        bottom=0.6 / height,
+        top=1.0 - (0.75 if title else 0.45) / height,
+        wspace=0.95 * len(outputs) / (width - 1.05),
+        hspace=0.1,
+    )
     return save_figure_atomic(fig, Path(path))

@@ -55,9 +55,9 @@ class Entry:
 def thesis_strategy_entries(record: dict) -> list[Entry]:
     """The thesis strategies of ``record`` (or the uncontrolled FCA alone when it has none).
 
-    The numbers stored in the record's rows are used as they are; the metrics a row doesn't
-    store (phase at 10 Hz, step response, gain margin, usage) are re-evaluated from the record's
-    parameters with the installed swashlab.
+    The numbers stored in the record's rows are used as they are, with the row's full
+    ``evaluation`` (phase at 10 Hz, step response, gain margin, usage); a row without one (an
+    older record) is re-evaluated from the record's parameters with the installed swashlab.
     """
     kind, params = record["model"], PlantParameters(**record["parameters"])
     items = strategies(kind, params)
@@ -69,7 +69,8 @@ def thesis_strategy_entries(record: dict) -> list[Entry]:
             continue
         if not rows and i > 0:
             break  # no strategies in the record: the uncontrolled FCA only
-        m = flat_metrics(_evaluated(s.design))
+        stored = row.get("evaluation") if row is not None else None
+        m = flat_metrics(stored if stored else _evaluated(s.design))
         if row is not None:
             m["stable"] = bool(row.get("stable"))
             for key, target in _STRATEGY_FIELDS.items():

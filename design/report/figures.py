@@ -199,6 +199,11 @@ def pareto_caveats(records: Sequence[dict], fronts: dict[str, list], signs: list
     return out
 
 
+def _columns(rows: Sequence[Sequence[float]], count: int) -> list[list[float]]:
+    """The first ``count`` columns of a list of points (a scatter plot's x, y, …)."""
+    return [[row[i] for row in rows] for i in range(count)]
+
+
 def _label_column(ax: Any, points: list[tuple[str, float, float]]) -> None:
     """Labels of ``points`` (text, x, y) in a column right of the axes, ordered as the points'
     heights, each joined to its point by a thin line: they cannot overlap one another."""
@@ -285,8 +290,7 @@ def pareto_figure(
                 pts = shown[feasible]
                 if pts:
                     ax.scatter(
-                        [p[0] for p in pts],
-                        [p[1] for p in pts],
+                        *_columns(pts, 2),
                         s=10,
                         marker=marker,
                         color=colour,
@@ -304,10 +308,11 @@ def pareto_figure(
             if front:
                 marker = shapes[k % len(shapes)]
                 if third is not None and all(len(f) > 2 and f[2] is not None for f in front):
+                    xs, ys, zs = _columns(front, 3)
                     mappable = ax.scatter(
-                        [f[0] for f in front],
-                        [f[1] for f in front],
-                        c=[f[2] for f in front],
+                        xs,
+                        ys,
+                        c=zs,
                         cmap="viridis",
                         norm=norm,
                         s=46,
@@ -319,8 +324,7 @@ def pareto_figure(
                     )
                 else:
                     ax.scatter(
-                        [f[0] for f in front],
-                        [f[1] for f in front],
+                        *_columns(front, 2),
                         s=40,
                         marker=marker,
                         color=colour,

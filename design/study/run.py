@@ -338,18 +338,37 @@ def _budget(study: Study, quick: bool) -> Budget:
 
 
 def _optimise(
-    ctx: StudyContext, entry: Entry, problem: Problem, quick: bool, progress: Progress | None
+    ctx: StudyContext,
+    entry: Entry,
+    problem: Problem,
+    quick: bool,
+    progress: Progress | None,
+    shared=None,
 ) -> OptimiserResult:
-    """Run the registered back end, in the study's Optuna storage when it keeps one."""
+    """Run the registered back end, in the study's Optuna storage when it keeps one.
+
+    ``shared`` (a :class:`~swashlab.design.optimise.tasks.Shared`: one of several workers): the
+    back end with its polish shared (:func:`~swashlab.design.optimise.tasks.shared_optimiser`)
+    on the worker's store, and the record claim taken before the exact re-check (its lease is
+    the caller's to release, after the record)."""
     study = ctx.study
     store = lease = None
-    if entry.resumable:
-        store, lease = open_store(study)
+    if shared is not None:
+        from swashlab.design.optimise.tasks import digest, shared_optimiser
+
+        store, back_end = shared.store, shared_optimiser(entry.name, shared)
+    else:
+        if entry.resumable:
+            store, lease = open_store(study)
+        back_end = optimiser(entry.name)
     where = store.where if store else ""
     try:
-        return optimiser(entry.name).run(
+        result = back_end.run(
             problem, _budget(study, quick), seed=study.study.seed, store=store, progress=progress
         )
+        if shared is not None:  # a search without a shared polish: claimed here
+            shared.claim_record(digest("record", store.plan, result.candidates))
+        return result
     except PlanChanged as exc:
         raise FilePlanChanged(
             study.source,
@@ -425,6 +444,7 @@ def _strategies_record(ctx: StudyContext, best: dict | None) -> list[dict]:
             "phase_margin_deg": ev.margins.phase_margin_deg if ev.stable else None,
             "within_physical_limits": ev.stable and all(r["satisfied"] for r in physical),
             "meets_all_constraints": feasible,
+            "evaluation": ev.to_dict(),  # the report reads it instead of re-evaluating
         }
         if best is not None and best["feasible"] and ev.stable:
             b = best["evaluation"]["channels"][output]
@@ -438,7 +458,9 @@ def _strategies_record(ctx: StudyContext, best: dict | None) -> list[dict]:
     return rows
 
 
-def _run_robust(ctx: StudyContext, entry: Entry, quick: bool, progress) -> tuple[dict, dict, dict]:
+def _run_robust(
+    ctx: StudyContext, entry: Entry, quick: bool, progress, shared=None
+) -> tuple[dict, dict, dict]:
     """Worst-case design over the [robust] sample set, and (with a gradient back end) the
     nominal IPOPT optimum beside it."""
     from swashlab.design.optimise.robust import (
@@ -476,7 +498,7 @@ def _run_robust(ctx: StudyContext, entry: Entry, quick: bool, progress) -> tuple
         + (", the box's vertices" if study.robust.vertices else "")
         + f", {study.robust.samples} Sobol points)"
     )
-    result = _optimise(ctx, entry, problem, quick, progress)
+    result = _optimise(ctx, entry, problem, quick, progress, shared)
     status: dict[str, Any] = dict(result.record)
     key = objectives[0].key
     robust_design = list(result.candidates[-1].designs[0])  # the back end's pick
@@ -567,8 +589,14 @@ def run_study(
     quick: bool = False,
     progress: Progress | Callable[[int, int, Any], None] | None = None,
     accept: Callable[..., dict] | None = None,
+    shared=None,
 ) -> dict:
     """Run ``study`` (resuming its Optuna storage), write and return its record.
+
+    ``shared`` (a :class:`~swashlab.design.optimise.tasks.Shared`): this process is one of the
+    study's workers (:mod:`swashlab.design.study.workers`): the polish is shared, and only the
+    holder of the record claim re-checks and writes the record; the others raise
+    :class:`~swashlab.design.optimise.tasks.RecordWritten`.
 
     ``accept`` checks a candidate of a study with ``[acceptance]`` on the nonlinear rig
     (:func:`swashlab.design.verify.nonlinear.accept_design`, which ``swashlab study run``
@@ -584,14 +612,16 @@ def run_study(
     status: dict[str, Any] = {}
     started = time.perf_counter()
     if entry.searches and study.robust is not None:
-        status, best, robust_record = _run_robust(ctx, entry, quick, progress)
+        status, best, robust_record = _run_robust(ctx, entry, quick, progress, shared)
     else:
         if entry.searches:
             problem = study_problem(ctx, smooth=entry.gradient)
         else:  # the start values as given: no batched metrics needed
             variables = [VariableSpec(v.parameter, v.low, v.high, v.log) for v in study.variables]
             problem = Problem(tuple(variables), (), (), None)
-        result = _optimise(ctx, entry, problem.with_starts([study.initial]), quick, progress)
+        result = _optimise(
+            ctx, entry, problem.with_starts([study.initial]), quick, progress, shared
+        )
         status.update(result.record)
         events.note("re-evaluating the best candidates exactly")
         records: list[dict] = []
@@ -623,6 +653,8 @@ def run_study(
         record["thesis_strategies"] = _strategies_record(ctx, optimised)
     record["seconds"] = time.perf_counter() - started
     write_json_atomic(study.results_dir / RESULT_FILE, record)
+    if shared is not None:
+        shared.written(str(study.results_dir / RESULT_FILE))
     return record
 
 

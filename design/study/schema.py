@@ -100,6 +100,7 @@ __all__ = [
     "parameter_file_overrides",
     "read_toml",
     "resolve_limit",
+    "with_parameter_file",
 ]
 
 # --------------------------------------------------------------------------------------------
@@ -757,6 +758,21 @@ def parameter_file_overrides(data: dict, folder: Path) -> dict:
     """A parsed study-like file with ``[model] parameters = "FILE"`` (relative to ``folder``)
     replaced by the file's overrides table (the study's design variables left out)."""
     return _parameter_file(data, folder)
+
+
+def with_parameter_file(
+    data: dict, parameters: str | Path, *, exclude: tuple[str, ...] = ()
+) -> dict:
+    """A parsed study-like file on the parameter set ``parameters`` (``--params FILE``,
+    relative to the current folder): it replaces a ``[model] parameters = "FILE"``; an inline
+    ``[model.parameters]`` table wins over its values, as do the design variables and
+    ``exclude`` (e.g. a scheduling variable), which it does not set."""
+    model = data.get("model") if isinstance(data.get("model"), dict) else {}
+    inline = model.get("parameters") if isinstance(model.get("parameters"), dict) else {}
+    out = _parameter_file({**data, "model": {**model, "parameters": str(parameters)}}, Path())
+    values = {k: v for k, v in out["model"]["parameters"].items() if k not in exclude}
+    out["model"]["parameters"] = {**values, **inline}
+    return out
 
 
 def load_study(path: str | Path) -> Study:

@@ -3,9 +3,11 @@
 Every worker runs the study's Optuna search on the study's one storage (the journal file for
 processes on one machine, a database URL across machines) with its own lease on a slot
 (:class:`~swashlab.design.optimise.storage.Lease`): the trial budget is shared, a dead worker's
-RUNNING trials are failed and retried by the live ones, and each worker returns when the budget
-is complete. The process that ran ``study run`` (slot 0) then does the rest once: the IPOPT
-polish, the exact re-check and the record (:func:`~swashlab.design.study.run.run_study`).
+RUNNING trials are failed and retried by the live ones. Then the polish is shared too
+(:mod:`~swashlab.design.optimise.tasks`): every worker claims IPOPT starts stored as tasks until
+none is left (a dead worker's start is claimed again), and the one worker that takes the
+record claim does the exact re-check, ``[acceptance]``, the robust exchange and the record; the
+others return once it is written, naming who wrote it.
 """
 
 from __future__ import annotations
@@ -15,18 +17,18 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from swashlab.design.optimise.base import Budget
 from swashlab.design.optimise.registry import OPTIMISERS
-from swashlab.design.optimise.search import OptunaSearch, PlanChanged
-from swashlab.design.study.run import StudyContext, open_store, run_study, study_problem
+from swashlab.design.optimise.tasks import RecordWritten, Shared
+from swashlab.design.study.run import load_result, open_store, run_study
 from swashlab.design.study.schema import Study
-from swashlab.models.errors import FileError, FilePlanChanged
+from swashlab.models.errors import FileError
 
 __all__ = ["run_worker", "run_workers", "search_method"]
 
 
 def search_method(study: Study) -> str:
-    """The Optuna sampler a study's workers share (``optuna+ipopt`` searches with TPE)."""
+    """The Optuna sampler a study's workers share (``optuna+ipopt`` searches with TPE); a
+    method that keeps no storage is refused (one line naming the file and field)."""
     entry = OPTIMISERS[study.optimizer.method]
     if not entry.resumable:
         raise FileError(
@@ -35,38 +37,31 @@ def search_method(study: Study) -> str:
             f"{entry.name} keeps no storage, so it cannot be shared by workers;"
             " use an optuna method",
         )
-    if study.robust is not None:
-        raise FileError(
-            study.source, "robust", "robust studies run in one process (no --workers yet)"
-        )
     return entry.name if entry.name.startswith("optuna-") else "optuna-tpe"
 
 
-def run_worker(study: Study, *, quick: bool = False, slot: int = 1) -> dict[str, Any]:
-    """One more worker: the study's search on its storage until the shared budget is complete
-    (on ``slot``, or the first free slot after it); returns the search's record."""
-    method = search_method(study)
-    ctx = StudyContext(study)
-    o = study.optimizer
+def run_worker(
+    study: Study,
+    *,
+    quick: bool = False,
+    slot: int = 1,
+    progress: Callable[..., Any] | None = None,
+    accept: Callable[..., dict] | None = None,
+) -> dict[str, Any]:
+    """One worker on the study's storage (on ``slot``, or the first free slot after it): the
+    search until the shared budget is complete, IPOPT starts until none is left, and the
+    record if this worker takes its claim. Returns ``slot``, ``record`` (None when another
+    worker wrote it) and ``written_by`` (that worker: slot, host, pid, the record's path)."""
+    search_method(study)
     store, lease = open_store(study, slot)
     try:
-        result = OptunaSearch(method).run(
-            study_problem(ctx),
-            Budget(o.trial_budget(quick), o.batch_size, 0, o.max_iter),
-            seed=study.study.seed,
-            store=store,
-        )
-        taken = lease.slot
-    except PlanChanged as exc:
-        raise FilePlanChanged(
-            study.source,
-            "study.name",
-            f"{store.where} holds trials of a different problem"
-            f" ({', '.join(exc.changed)} changed); this worker's study file is not the study's",
-        ) from None
+        shared = Shared(store, study.file_hash)
+        record = run_study(study, quick=quick, progress=progress, accept=accept, shared=shared)
+        return {"slot": lease.slot, "record": record, "written_by": None}
+    except RecordWritten as exc:
+        return {"slot": lease.slot, "record": None, "written_by": exc.holder}
     finally:
         lease.release()
-    return {**result.record["optuna"], "slot": taken}
 
 
 def run_workers(
@@ -75,9 +70,10 @@ def run_workers(
     *,
     quick: bool = False,
     progress: Callable[..., Any] | None = None,
+    accept: Callable[..., dict] | None = None,
 ) -> dict:
-    """``workers`` processes on the study: this one (slot 0, which writes the record) and
-    ``workers - 1`` ``swashlab study worker`` processes on slots 1, 2, ...; the record."""
+    """``workers`` processes on the study: this one (slot 0) and ``workers - 1``
+    ``swashlab study worker`` processes on slots 1, 2, ...; the record (whichever wrote it)."""
     search_method(study)
     if workers < 1:
         raise FileError(study.source, "", f"--workers must be at least 1, got {workers}")
@@ -99,8 +95,8 @@ def run_workers(
         for k in range(1, workers)
     ]
     try:
-        record = run_study(study, quick=quick, progress=progress)
+        done = run_worker(study, quick=quick, slot=0, progress=progress, accept=accept)
     finally:
         for child in children:
             child.wait()
-    return record
+    return done["record"] if done["record"] is not None else load_result(study.results_dir)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
@@ -36,6 +37,7 @@ from swashlab.design.analysis.evaluation import Design, evaluate
 from swashlab.design.analysis.metrics import frequency_response
 from swashlab.design.analysis.modal import ModalStack
 from swashlab.design.loop.architecture import controlled_system
+from swashlab.design.progress import SILENT, Progress
 from swashlab.design.verify.stiffness import DEFAULT_BAND_HZ, load_metrics
 from swashlab.models.extraction import response
 from swashlab.models.replay import Rig, UsagePeaks, usage_peaks
@@ -230,16 +232,23 @@ def large_signal(
     dc: float,
     settle: float | Callable[[float], float],
     ratios: tuple[float, ...] = SWEEP_RATIOS,
+    progress: Progress = SILENT,
 ) -> LargeSignal:
-    """Sweep ``ratios`` × ``f_linear`` plus one refinement of the −3 dB bracket."""
+    """Sweep ``ratios`` × ``f_linear`` plus one refinement of the −3 dB bracket; ``progress``
+    hears one line per sine (frequency, its simulation time, gain and phase)."""
     freqs: list[float] = []
     gains: list[float] = []
     phases: list[float] = []
 
     def point(f_hz: float) -> str:
+        started = time.perf_counter()
         value, reason = _sine_point(rig, output, amplitude, f_hz, dc, settle)
+        took = time.perf_counter() - started
+        what = f"sine ±{amplitude * 1e3:g} mm at {f_hz:.4g} Hz ({took:.1f} s)"
         if value is None:
+            progress.note(f"{what}: failed: {reason}")
             return reason
+        progress.note(f"{what}: {output} {value[0]:+.2f} dB, {value[1]:+.1f}°")
         freqs.append(f_hz)
         gains.append(value[0])
         phases.append(value[1])
@@ -479,14 +488,15 @@ def verify_design(
     amplitude_m: float = 0.01,
     rig_params: RigParameters | None = None,
     quick: bool = False,
+    progress: Progress = SILENT,
 ) -> Verification:
     """Every check of ``design`` on the rig (see the module docstring).
 
     ``quick`` (the study report's): the large-signal response at the study's amplitude only and
     on :data:`SMALL_SWEEP_RATIOS` (its peak is then the largest gain near the bandwidth).
+    ``progress`` hears one line per sine of the sweeps and per check (its time and verdict);
+    silent by default (the Python API).
     """
-    import time
-
     started = time.perf_counter()
     rig_params = rig_params or RigParameters.thesis()
     ev = evaluate(design, usage_amplitude_m=amplitude_m)
@@ -499,6 +509,12 @@ def verify_design(
     one, three = _rigs(design, rig_params)
     fallback = settle_time(ev.poles.values)
     settle = Settle(design, "x_i", USAGE_OUTPUTS, SWEEP_PERIODS, fallback)
+    ratios = AMPLITUDE_RATIOS[:1] if quick else AMPLITUDE_RATIOS
+    progress.note(
+        f"verify: linear {output} bandwidth {f_lin:.4g} Hz; sine sweeps at "
+        + ", ".join(f"±{r * amplitude_m * 1e3:g} mm" for r in ratios)
+        + ", then the collective, cyclic, step and load checks"
+    )
     sweeps = tuple(
         large_signal(
             one,
@@ -508,25 +524,39 @@ def verify_design(
             dc,
             settle,
             SWEEP_RATIOS if ratio == 1.0 and not quick else SMALL_SWEEP_RATIOS,
+            progress,
         )
-        for ratio in (AMPLITUDE_RATIOS[:1] if quick else AMPLITUDE_RATIOS)
+        for ratio in ratios
     )
     responses = tuple(
         dataclasses.replace(r, linear_gains_db=_linear_gains(design, output, dc, r.frequencies_hz))
         for r in sweeps
     )
     checks: list[Check] = []
+
+    def checked(make: Callable[[], Check]) -> None:
+        began = time.perf_counter()
+        check = make()
+        mark = "PASS" if check.passed else ("FAIL" if check.ok else "FAILED RUN")
+        took = time.perf_counter() - began
+        progress.note(f"check {check.name} ({took:.1f} s): {mark}, {check.verdict}")
+        checks.append(check)
+
     big = responses[0]
     if big.reason:
-        checks.append(Check("bandwidth", False, False, f"simulation failed: {big.reason}"))
+        checked(lambda: Check("bandwidth", False, False, f"simulation failed: {big.reason}"))
     else:
-        checks.append(_bandwidth_check(big, amplitude_m, f_lin, big.linear_peak_db))
+        checked(lambda: _bandwidth_check(big, amplitude_m, f_lin, big.linear_peak_db))
     per_fca = ev.sine_usage.peak_flow_l_per_min if ev.sine_usage else math.nan
     shared = Settle(design, "x_i", USAGE_OUTPUTS, 4, fallback)
     for name, pattern in (("collective", (1, 1, 1)), ("cyclic", (0, 1, -1))):
-        checks.append(_shared_sine(name, three, pattern, amplitude_m, f_lin, shared, per_fca))
-    checks.append(_step(one, design, amplitude_m, ev))
-    checks.append(_load(one, design, f_lin, Settle(design, "F_ext", ("x_p",), 4, fallback)))
+        checked(
+            lambda name=name, pattern=pattern: _shared_sine(
+                name, three, pattern, amplitude_m, f_lin, shared, per_fca
+            )
+        )
+    checked(lambda: _step(one, design, amplitude_m, ev))
+    checked(lambda: _load(one, design, f_lin, Settle(design, "F_ext", ("x_p",), 4, fallback)))
     return Verification(
         amplitude_m,
         f_lin,

@@ -130,7 +130,9 @@ def plot_verification(
     for ax in (bode, supply):
         ax.grid(True, alpha=0.3)
     bode.legend(fontsize=7)
-    fig.tight_layout()
+    # fixed margins (fractions of the 12 x 4.6 in figure) instead of tight_layout, which draws
+    # the whole figure once more
+    fig.subplots_adjust(left=0.065, right=0.945, bottom=0.175, top=0.93, wspace=0.25)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -76,6 +76,36 @@ def test_usage_agrees_with_frequency_and_step_responses(result):
         assert peak == pytest.approx(0.01 * np.abs(y).max(), rel=0.01), name
 
 
+@pytest.mark.parametrize("samples", [1, 2, 7, 1000, 4000])
+def test_step_usage_equals_the_step_by_step_recursion(samples):
+    """The doubling of ``step_usage`` gives the peaks of x_k = Ad x_(k-1) + Bd u stepped one
+    sample at a time (the zero-order-hold discretisation built here from scipy's expm)."""
+    import scipy.linalg as sla
+
+    from swashlab.design.analysis.evaluation import step_usage, usage_signals
+
+    for design in (PI_DESIGN, strategies("2mass", P)[3].design):
+        ss = design.state_space()
+        i_in = [s.name for s in ss.inputs].index("x_i")
+        names = usage_signals(ss)
+        rows = [[s.name for s in ss.outputs].index(k) for k in names]
+        poles = np.linalg.eigvals(ss.A)
+        horizon = float(np.clip(8.0 / np.min(np.abs(poles.real[poles.real < 0])), 0.2, 20.0))
+        dt, n = horizon / samples, ss.A.shape[0]
+        big = np.zeros((n + 1, n + 1))
+        big[:n, :n], big[:n, n] = ss.A * dt, ss.B[:, i_in] * dt
+        phi = sla.expm(big)
+        x, c, d = np.zeros(n), ss.C[rows, :], ss.D[rows, i_in] * 0.01
+        reference = np.abs(d)
+        for _ in range(samples):
+            x = phi[:n, :n] @ x + phi[:n, n] * 0.01
+            reference = np.maximum(reference, np.abs(c @ x + d))
+        got = step_usage(ss, 0.01, samples=samples).peaks
+        assert list(got) == names
+        for name, want in zip(names, reference, strict=True):
+            assert got[name] == pytest.approx(want, rel=1e-12, abs=1e-300), (samples, name)
+
+
 def test_unstable_design_is_a_result_not_a_crash():
     design = Design(
         "3mass",

@@ -2,7 +2,9 @@
 
 Reference: each caller's own numpy path (``kernels.enabled(False)``), on random inputs spanning
 many magnitudes and on real 3-mass closed loops through the sweep's fast engine and
-:func:`~swashlab.design.analysis.batch_metrics.batch_frequency_metrics`.
+:func:`~swashlab.design.analysis.batch_metrics.batch_frequency_metrics`. The eigenvector
+inverse and residues (:func:`~swashlab.design.analysis.kernels.modal_inverse`) are the
+exception: a real-form LU, not numpy's complex inverse, so they agree to rounding (κ·ε).
 """
 
 from __future__ import annotations
@@ -91,7 +93,7 @@ def test_sweep_engine_and_batch_metrics_unchanged_bit_for_bit() -> None:
     m = ev.matrices(values)
     row = ev.rows["x_R"]
     fm_new = batch_metrics.batch_frequency_metrics(m["A"], m["b"], m["C"][:, row], m["d"][:, row])
-    with kernels.enabled(False):
+    with kernels.enabled(False, modal=True):  # the same V⁻¹ and residues
         ref = ev.evaluate(values)
         fm_ref = batch_metrics.batch_frequency_metrics(
             m["A"], m["b"], m["C"][:, row], m["d"][:, row]
@@ -114,7 +116,7 @@ def test_batch_evaluator_unchanged_bit_for_bit() -> None:
     )
     values = np.random.default_rng(8).uniform([0.08, 0.3, 1.0], [0.3, 2.5, 20.0], size=(60, 3))
     new = batch.evaluate(values)
-    with kernels.enabled(False):
+    with kernels.enabled(False, modal=True):  # the same V⁻¹ and residues
         ref = batch.evaluate(values)
     for key in ref:
         assert np.array_equal(new[key], ref[key], equal_nan=True), key
@@ -127,3 +129,59 @@ def test_rows_are_validated() -> None:
         kernels.eval_points(x, mu, c, np.ones(4), rows=np.array([0, 1, 2, 9]))
     with pytest.raises(ValueError, match="pass rows"):
         kernels.eval_points(x[:2], mu, c, np.ones(4))
+
+
+def test_modal_inverse_and_residues_agree_with_numpy_to_rounding() -> None:
+    """V⁻¹ from the real form equals numpy's complex inverse to κ(V)·4ε; residues likewise."""
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 5, 13):
+        a = rng.normal(size=(400, n, n)) * 10.0 ** rng.uniform(-3, 3, size=(400, 1, 1))
+        a[0] = np.diag(np.arange(1.0, n + 1))  # real modes only
+        lam, v = np.linalg.eig(a)
+        v_inv, status, f_v, f_inv = kernels.modal_inverse(lam, v)
+        assert (status == 0).all()
+        ref = np.linalg.inv(v)
+        scale = np.abs(ref).max(axis=(1, 2)) * np.linalg.cond(v)
+        assert (np.abs(v_inv - ref).max(axis=(1, 2)) <= 4 * n * np.finfo(float).eps * scale).all()
+        np.testing.assert_allclose(f_v, np.linalg.norm(v, axis=(1, 2)), rtol=1e-14)
+        np.testing.assert_allclose(f_inv, np.linalg.norm(ref, axis=(1, 2)), rtol=1e-12)
+        b, c = rng.normal(size=(400, n)), rng.normal(size=(400, 3, n))
+        r = modal.residues(v, v_inv, b, c)
+        with kernels.enabled(True, modal=False):
+            r_ref = modal.residues(v, ref, b, c)
+            r1 = modal.residues(v, ref, b, c[:, 1])
+        tol = 4 * n * np.finfo(float).eps * np.abs(r_ref).max(axis=(1, 2)) * np.linalg.cond(v)
+        assert (np.abs(r - r_ref).max(axis=(1, 2)) <= tol).all()
+        np.testing.assert_array_equal(modal.residues(v, v_inv, b, c[:, 1]), r[:, 1])
+        assert np.abs(r[:, 1] - r1).max() <= tol.max()
+    # a singular eigenvector matrix (a defective A) is reported, as numpy's LinAlgError
+    _, status, f_v, _ = kernels.modal_inverse(np.zeros((1, 2)), np.ones((1, 2, 2), complex))
+    assert status[0] == 1 and np.isinf(f_v[0])
+    # not numpy's conjugate-pair form: left to numpy
+    lam = np.array([[1.0 + 1.0j, 2.0 + 0.0j]])
+    _, status, _, _ = kernels.modal_inverse(lam, np.eye(2, dtype=complex)[None])
+    assert status[0] == 2
+
+
+def test_sweep_engine_with_every_kernel_off_agrees_to_1e_12() -> None:
+    """With numpy's inverse too (no compiler), the engine's numbers move by rounding only."""
+    design = Design(
+        "3mass",
+        thesis(),
+        ControllerStructure(sca="PI", feedback_actuator="servo"),
+        ControllerParameters.default(sca_kp=1.0, sca_ki=10.0),
+    )
+    variables = ("layshaft_ratio", "sca_kp", "blade_mass", "blade_stiffness")
+    values = np.random.default_rng(12).uniform(
+        [0.08, 0.3, 6.0, 2e5], [0.3, 2.5, 14.0, 8e5], size=(200, 4)
+    )
+    ev = SweepEvaluator(design, variables, channels=("x_p", "x_R"), phase=("x_R",))
+    new = ev.evaluate(values)
+    with kernels.enabled(False):
+        assert not kernels.modal_available()
+        ref = ev.evaluate(values)
+    for key in ref:
+        if ref[key].dtype == bool:
+            np.testing.assert_array_equal(new[key], ref[key], err_msg=key)
+        else:
+            np.testing.assert_allclose(new[key], ref[key], rtol=1e-12, atol=1e-14, err_msg=key)

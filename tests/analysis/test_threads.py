@@ -172,3 +172,44 @@ def test_explicit_user_setting_is_left_untouched(probes: dict[str, dict]) -> Non
     for call in [*CALLS, "pool"]:
         assert out[call] and all(threads == [2] for threads in out[call]), (call, out[call])
         assert out[call + ".after"] == [2]
+
+
+# A CLI process as `swashlab` starts it: main() runs before numpy is imported. The command
+# (`kinematics`, which loads numpy) is followed by threadpoolctl's report from the same process.
+_CLI_PROBE = """
+import json, sys
+from swashlab.design.cli import main
+
+code = main(["kinematics", "--col", "0.001"])
+from threadpoolctl import threadpool_info
+
+threads = sorted({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"})
+print(json.dumps({"code": code, "blas": threads}), file=sys.stderr)
+"""
+
+
+def _cli_blas(**env: str) -> dict:
+    clean = {k: v for k, v in os.environ.items() if k not in _THREAD_VARIABLES}
+    done = subprocess.run(
+        [sys.executable, "-c", _CLI_PROBE],
+        env={**clean, **env},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    return json.loads(done.stderr.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize(
+    ("env", "expected"),
+    [({}, [1]), ({"OMP_NUM_THREADS": "2"}, [2]), ({"OPENBLAS_NUM_THREADS": "2"}, [2])],
+    ids=["no-variable", "user-OMP-2", "user-OPENBLAS-2"],
+)
+def test_cli_process_starts_blas_single_threaded_unless_the_user_chose(
+    default_env: dict, env: dict[str, str], expected: list[int]
+) -> None:
+    """The whole CLI process runs one BLAS thread (its own pools use the cores), while a
+    user's explicit ``OMP_NUM_THREADS`` or ``OPENBLAS_NUM_THREADS`` wins."""
+    out = _cli_blas(**env)
+    assert out["code"] == 0
+    assert out["blas"] == expected

@@ -3,6 +3,7 @@ valve lag) against their exact frequency-domain forms, their recovery from a noi
 log with multi-start, and the candidate selection of a log identification file."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -146,8 +147,16 @@ def test_a_log_file_selects_the_delay_by_validation_and_aic(tmp_path, capsys):
     )
     out = tmp_path / "out"
     assert main(["identify", str(tmp_path / "id.toml"), "--out", str(out)]) == 0
-    text = capsys.readouterr().out
+    captured = capsys.readouterr()
+    text = captured.out
     assert "selected by validation: delay" in text
+    # progress on stderr: each candidate, each IPOPT start with its status and iterations
+    err = captured.err
+    assert "identify: candidate 2 of 2: delay (2 free parameters, 2 starts)" in err
+    for label in ("none", "delay"):
+        for i in (1, 2):
+            assert re.search(rf"identify {label}: ipopt start {i} of 2: \w+, \d+ iterations", err)
+    assert re.search(r"identify delay: Solve_Succeeded, AIC \S+, BIC \S+, validation RMS", err)
     record = json.loads((out / "record.json").read_text())
     by_label = {c["structure"]: c for c in record["candidates"]}
     assert list(by_label) == ["none", "delay"]
@@ -159,3 +168,13 @@ def test_a_log_file_selects_the_delay_by_validation_and_aic(tmp_path, capsys):
     low, high = by_label["delay"]["intervals_95"]["delay_s"]
     assert low <= 0.011 <= high
     assert "delay_s" in (out / "parameters.toml").read_text()
+    # --json prints the same record: every time-domain candidate, not only the selected fit
+    assert (
+        main(["identify", str(tmp_path / "id.toml"), "--out", str(tmp_path / "j"), "--json"]) == 0
+    )
+    printed = json.loads(capsys.readouterr().out)
+    assert [c["structure"] for c in printed["candidates"]] == ["none", "delay"]
+    assert printed["selected"] == "delay"
+    for mine, stored in zip(printed["candidates"], record["candidates"], strict=True):
+        assert mine["aic"] == pytest.approx(stored["aic"], rel=1e-6)
+        assert mine["validation_rms_m"] == pytest.approx(stored["validation_rms_m"], rel=1e-6)

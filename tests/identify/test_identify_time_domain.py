@@ -125,3 +125,41 @@ def test_time_domain_gradient_matches_central_differences(problem):
     h = 1e-6
     fd = [(objective(theta + h * e) - objective(theta - h * e)) / (2 * h) for e in np.eye(2)]
     np.testing.assert_allclose(grad, fd, rtol=1e-5)
+
+
+def test_each_ipopt_iteration_of_a_start_is_told_to_progress(problem):
+    """A long log's start runs for a minute: its iterations reach the progress (issue 14), the
+    count equals IPOPT's and the last cost is the fit's objective."""
+    from swashlab.design.progress import Progress
+
+    class Recorder(Progress):
+        def __init__(self) -> None:
+            self.steps: list[dict] = []
+            self.notes: list[str] = []
+
+        def step(self, done, state=None, **shown):
+            self.steps.append({"done": done, **shown})
+
+        def note(self, text):
+            self.notes.append(text)
+
+    t, x_i, f_ext = _log()
+    truth = problem.simulate(np.log(list(TRUE.values())), x_i, f_ext)
+    noisy = truth + SIGMA_M * np.random.default_rng(3).standard_normal(t.size)
+    recorder = Recorder()
+    fit = problem.fit(x_i, f_ext, noisy, SIGMA_M, starts=2, seed=1, progress=recorder)
+    for i in (1, 2):
+        mine = [s for s in recorder.steps if s["start"].endswith(f"start {i} of 2")]
+        assert [s["iteration"] for s in mine] == list(range(1, len(mine) + 1))
+        assert all(s["done"] == i - 1 for s in mine)
+        (line,) = [n for n in recorder.notes if f"ipopt start {i} of 2" in n]
+        assert f", {len(mine) - 1} iterations," in line  # IPOPT counts from iteration 0
+    # the last iteration's cost of each start is the cost its line reports (IPOPT's objective)
+    for i in (1, 2):
+        last = [s for s in recorder.steps if s["start"].endswith(f"start {i} of 2")][-1]["cost"]
+        (line,) = [n for n in recorder.notes if f"ipopt start {i} of 2" in n]
+        assert last == pytest.approx(float(line.split("cost ")[1].split()[0]), rel=1e-5)
+    # and the best one is half the chi-square of the fitted model's single-shooting run
+    residual = (problem.simulate(np.log(list(fit.values.values())), x_i, f_ext) - noisy) / SIGMA_M
+    costs = [s["cost"] for s in recorder.steps]
+    assert min(costs) == pytest.approx(0.5 * float(np.sum(residual**2)), rel=1e-4)

@@ -94,3 +94,24 @@ def test_matrix_function_is_built_once_per_model_structure_and_variables():
     assert matrix_function("3mass", STRUCTURE, VARIABLES) is first
     p1 = ipopt._Formulation(_problem()).parts[0]
     assert p1.fun is first
+
+
+def test_a_starts_bandwidth_is_the_exact_evaluations_and_unstable_starts_are_skipped():
+    """IPOPT's start reads only the exact bandwidth (not a whole ``evaluate``): the same number,
+    bit for bit, and an unstable start is skipped before IPOPT runs."""
+    from swashlab.design.analysis.evaluation import evaluate
+
+    problem = _problem()
+    sym = SymbolicDesign(
+        problem.kind, problem.structure, problem.variables, problem.params, problem.controller
+    )
+    stable, unstable = (0.3, 1.0, 10.0, 0.5, 0.0), (0.6, 5.0, 50.0, 3.0, 0.2)
+    design = problem.design(np.array(stable), sym)
+    want = evaluate(design).channels[problem.output].bandwidth_hz
+    assert 3.9 < want < 4.0
+    assert ipopt._start_bandwidth_hz(design, problem.output) == want
+    bad = problem.design(np.array(unstable), sym)
+    assert not evaluate(bad).stable
+    assert np.isnan(ipopt._start_bandwidth_hz(bad, problem.output))
+    (start,) = ipopt.solve_bandwidth(problem, starts=[unstable], n_random=0).starts
+    assert start.status == "unstable start" and not start.success and start.iterations == 0

@@ -66,6 +66,16 @@ def test_unknown_database_and_role_on_a_live_server_are_one_line(tmp_path, capsy
     assert 'role "intruder" does not exist' in err and "intruder:***@" in err
 
 
+def test_wrong_credentials_are_one_line_with_the_password_masked(tmp_path, capsys, postgres):
+    right = postgres.password_role("guarded", "right")
+    wrong = right.replace(":right@", ":secret@")
+    err = _refused(tmp_path / "a", wrong, capsys)
+    assert 'password authentication failed for user "guarded"' in err
+    assert "guarded:***@127.0.0.1" in err
+    # the right password opens the same storage: the refusal was the password's
+    open_storage(StorageSpec(right, tmp_path / "journal")).get_all_studies()
+
+
 def test_a_missing_postgresql_driver_is_named_with_the_extra(tmp_path):
     study = _study_file(tmp_path, "postgresql://u:secret@127.0.0.1:5432/db")
     code = textwrap.dedent(f"""

@@ -268,6 +268,25 @@ def test_claims_flip_with_the_numbers_and_ipopt_failures_are_shown(records, tmp_
     assert not (out / "pareto.png").exists()  # no multi-objective record
 
 
+def test_strategy_metrics_from_the_record_equal_a_re_evaluation(records):
+    """The report reads each thesis strategy's stored evaluation; without one (an older record)
+    it re-evaluates, and both give the same metrics, exactly."""
+    from swashlab.design.report.designs import thesis_strategy_entries
+    from swashlab.design.report.reading import normalise
+
+    stored = normalise(records["tpe"])
+    rows = stored["thesis_strategies"]
+    assert rows and all(r["evaluation"]["channels"] or not r["stable"] for r in rows)
+    older = copy.deepcopy(stored)
+    for row in older["thesis_strategies"]:
+        del row["evaluation"]
+    got, want = thesis_strategy_entries(stored), thesis_strategy_entries(older)
+    assert [e.label for e in got] == [e.label for e in want] and len(got) == len(rows)
+    for a, b in zip(got, want, strict=True):
+        assert json.dumps(a.metrics) == json.dumps(b.metrics), a.label
+        assert a.metrics["step.flow_l_per_min"] is not None or not a.metrics["stable"], a.label
+
+
 def test_thesis_claims_unit():
     def row(name, sca, ratio, stable=True, hz=2.4, db=10.0, upper=4.0):
         values = (hz, db, upper) if stable else (None, None, None)

@@ -15,6 +15,7 @@ from scipy.optimize import minimize_scalar
 from swashlab.design.analysis import metrics
 from swashlab.design.analysis.evaluation import Design, evaluate
 from swashlab.design.cli import main
+from swashlab.design.progress import Progress
 from swashlab.design.robustness.sweep import (
     SAMPLERS,
     Sweep,
@@ -141,8 +142,14 @@ def test_random_samples_agree_with_python_control(swept):
         bw = control.bandwidth(-sys_) / (2 * np.pi)  # python-control wants a positive DC gain
         assert row["x_R.bandwidth_hz"] == pytest.approx(bw, rel=1e-6)
         if row["x_R.has_peak"]:
+            # the bracket from a grid of |C (jωI − A)⁻¹ B + D| (one batched numpy solve, not
+            # python-control's one frequency at a time), the peak from python-control's G(s)
             f = np.logspace(-3, 3.5, 4000)
-            mag = np.ravel(control.frequency_response(sys_, 2 * np.pi * f).magnitude)
+            jw = 2j * np.pi * f[:, None, None]
+            x = np.linalg.solve(
+                jw * np.eye(len(a)) - a, np.broadcast_to(b[:, None], (len(f), len(a), 1))
+            )
+            mag = np.abs((c @ x)[:, 0] + d)
             k = int(np.argmax(mag[1:-1])) + 1
             best = minimize_scalar(
                 lambda lf, g=sys_: -np.abs(g(2j * np.pi * 10**lf)),
@@ -644,25 +651,33 @@ def test_an_interrupted_sweep_resumes_with_the_same_results(
     ]
     assert not (folder / "samples.parquet").exists()
 
-    bars = []
-    import tqdm
+    heard = []
 
-    class Bar(tqdm.tqdm):
-        def __init__(self, *args, **kwargs):
-            bars.append(kwargs)
-            super().__init__(*args, **kwargs, disable=True)
+    class Heard(Progress):
+        def phase(self, name, total=None, unit=""):
+            heard.append(("phase", total, unit))
+
+        def step(self, done, state=None, **shown):
+            heard.append(("step", done, shown["samples"]))
+
+        def note(self, text):
+            heard.append(("note", text))
 
     with monkeypatch.context() as m:
-        m.setattr(tqdm, "tqdm", Bar)
         evaluated = _counted(m)
-        summary = run_sweep(sweep, results_dir=folder, **{**run, "progress": True})
+        summary = run_sweep(sweep, results_dir=folder, **{**run, "progress": Heard()})
     # only chunks 3..7 were evaluated: samples 769..2000, each once; the bar started there
     assert sorted(len(v) for v in evaluated) == sorted(RESUME_ROWS[3:])
     table = pq.read_table(folder / "samples.parquet")
     params = np.column_stack([table.column(n).to_numpy() for n in sweep.variables])
     rows = sorted(map(tuple, np.vstack(evaluated)))
     assert rows == sorted(map(tuple, params[769:])) and len(set(rows)) == 2001 - 769
-    assert bars[0]["initial"] == 769 and bars[0]["total"] == 2001
+    # the progress said so: 3 of 8 chunks resumed, then a phase of the 5 left, from sample 769
+    assert ("phase", 5, "chunks") in heard
+    assert any(h[0] == "note" and "resumed 3 of 8 chunks (769 samples)" in h[1] for h in heard)
+    steps = [h for h in heard if h[0] == "step"]
+    assert [h[1] for h in steps] == [1, 2, 3, 4, 5] and steps[-1][2] == 2001
+    assert steps[0][2] == 769 + RESUME_ROWS[3]
     assert summary["timing"]["resumed_chunks"] == 3 and summary["timing"]["chunks"] == 8
     assert summary["engine"]["fallback_samples"]["robust_channel"] == 19
 

@@ -23,7 +23,14 @@ import pytest
 
 from swashlab.design.analysis.evaluation import Design, evaluate
 from swashlab.design.optimise.robust import sample_set
-from swashlab.design.progress import SILENT, Callback, Lines, as_progress, events_only
+from swashlab.design.progress import (
+    SILENT,
+    Callback,
+    Lines,
+    as_progress,
+    events_only,
+    iteration_listener,
+)
 from swashlab.design.study.run import StudyContext
 from swashlab.design.study.schema import load_study
 
@@ -70,6 +77,22 @@ def test_the_older_callback_hears_every_step_and_silent_hears_nothing():
     assert as_progress(None) is SILENT and events_only(SILENT) is SILENT
     lines = Lines(io.StringIO())
     assert as_progress(lines) is lines and events_only(lines) is lines
+
+
+def test_an_ipopt_iteration_listener_shows_the_start_the_iteration_and_the_objective_in_hz():
+    clock, out = Clock(), io.StringIO()
+    progress = Lines(out, interval=0.0, clock=clock)
+    progress.phase("ipopt", 4, "starts")
+    listener = iteration_listener(progress, 1, "bandwidth", scale=10.0, start="2 of 4")
+    clock.now = 1.0
+    listener(12, 0.40671)  # the NLP's objective t in units of 10 Hz: 4.0671 Hz
+    worst = iteration_listener(progress, 0, "worst", round="1 of at most 8")
+    clock.now = 2.0
+    worst(3, 2.5)  # already in Hz
+    assert out.getvalue().splitlines()[1:] == [
+        "[    1.0 s] ipopt 1/4 starts, start 2 of 4, iteration 12, bandwidth 4.067 Hz, ETA 3 s",
+        "[    2.0 s] ipopt 0/4 starts, round 1 of at most 8, iteration 3, worst 2.5 Hz",
+    ]
 
 
 STUDY = """

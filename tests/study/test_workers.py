@@ -200,7 +200,10 @@ def test_kill_minus_nine_of_one_worker_fails_and_retries_its_trials(tmp_path, ba
         trials = trials_of(tmp_path, storage)
         mine = [t for t in trials if t.system_attrs.get(SLOT_ATTR) == 1]
         done = [t for t in mine if t.state.name == "COMPLETE"]
-        return trials if len(done) >= 16 and any(t.state.name == "RUNNING" for t in mine) else None
+        # a RUNNING trial with all its parameters: the kill lands in a batch being evaluated,
+        # not while the next one is asked (a half-asked trial is drawn anew, not retried)
+        drawn = any(t.state.name == "RUNNING" and len(t.params) == 2 for t in mine)
+        return trials if len(done) >= 16 and drawn else None
 
     before = _wait_for(victim_busy, every=0.05)
     os.kill(victim.pid, signal.SIGKILL)
@@ -214,6 +217,8 @@ def test_kill_minus_nine_of_one_worker_fails_and_retries_its_trials(tmp_path, ba
         n for n, t in after.items() if t.system_attrs.get(SLOT_ATTR) == 1 and t.state.name == "FAIL"
     ]
     killed = [n for n in killed if not after[n].user_attrs.get("surplus")]
+    # a trial killed while asked (a parameter missing) was never evaluated: drawn anew, no retry
+    killed = [n for n in killed if len(after[n].params) == 2]
     assert killed  # the victim died with RUNNING trials: failed now
     retried = {t.system_attrs.get("failed_trial"): t for t in after.values()}
     for n in killed:  # each retried with its parameters, and the retry completed
@@ -238,8 +243,9 @@ def test_a_worker_on_a_changed_problem_is_refused_in_one_line(tmp_path):
 def test_repeated_kills_and_resumes_end_in_the_uninterrupted_run(tmp_path, one_worker):
     """Six runs killed at random points (kill -9), each followed by a resume (the 20-kill run is
     benchmarks/bench_workers.py --kills 20): the completed count never decreases, no restart
-    stalls, nothing stays RUNNING, and the record is the uninterrupted run's best design."""
-    reference, _ = one_worker
+    stalls, nothing stays RUNNING, and the search is the uninterrupted one, trial for trial
+    (tests/study/test_kills.py: 20 kills at seeded storage writes, journal and PostgreSQL)."""
+    reference, reference_trials = one_worker
     study = write_study(tmp_path)
     rng = random.Random(12)
     counts, killed = [0], 0
@@ -267,7 +273,11 @@ def test_repeated_kills_and_resumes_end_in_the_uninterrupted_run(tmp_path, one_w
     trials = trials_of(tmp_path)
     assert_budget_done_once(trials, 96)
 
-    # Not asserted: the drawn parameters equal the uninterrupted run's float for float. That held
-    # in most runs but not in one fresh-clone CI run (a kill at some point still re-seeds a batch);
-    # it is an open point of issue 12. The record still reaches the uninterrupted run's optimum.
+    def drawn(ts):  # the completed search trials in trial-number order
+        done = sorted(
+            (t for t in searched(ts) if t.state.name == "COMPLETE"), key=lambda t: t.number
+        )
+        return [(t.params, t.values) for t in done]
+
+    assert drawn(trials) == drawn(reference_trials)  # trial for trial, float for float
     assert_same_best(load_result(tmp_path / "results"), reference)

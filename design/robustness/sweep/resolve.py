@@ -47,10 +47,30 @@ def parameter_value(design: Design, name: str) -> float:
     return float(getattr(design.controller, name))
 
 
+def _on_file(
+    design: Design, parameters: str | None, base: Path, own: Sequence[str], origin: dict
+) -> tuple[Design, dict[str, Any]]:
+    """``design`` on the parameter set ``parameters`` (a file relative to ``base``): the
+    values it sets that the design's model reads, except the design's ``own`` values."""
+    if parameters is None:
+        return design, origin
+    from swashlab.models.parameter_files import file_overrides
+
+    exclude = tuple(canonical(n) for n in own)
+    values = file_overrides(parameters, base, exclude=exclude, kind=design.kind)
+    file = Path(parameters) if Path(parameters).is_absolute() else base / parameters
+    origin = {**origin, "parameters_file": str(file), "parameters_from_file": values}
+    return dataclasses.replace(design, params=design.params.replace(**values)), origin
+
+
 def resolve_design(
-    table: DesignTable, source: str, base: Path
+    table: DesignTable, source: str, base: Path, parameters: str | None = None
 ) -> tuple[Design, dict[str, Any], tuple[Constraint, ...] | None]:
-    """The design, where it came from, and its study's constraints (None for inline)."""
+    """The design, where it came from, and its study's constraints (None for inline).
+
+    ``parameters`` (``[model] parameters``, a file relative to ``base``) sets the plant under
+    the design: its values replace the design's, except the design's own variables (a study's
+    or table's design variables, the inline values)."""
     from swashlab.design.study.run import design_from_dict, load_result
 
     if table.table is not None:
@@ -72,6 +92,10 @@ def resolve_design(
             "row": table.row,
             "table_provenance": loaded.get("provenance"),
         }
+        own = [v["parameter"] for v in loaded["variables"]]
+        if loaded.get("schedule"):
+            own.append(loaded["schedule"]["variable"])
+        design, origin = _on_file(design, parameters, base, own, origin)
         return (
             design,
             origin,
@@ -114,6 +138,7 @@ def resolve_design(
             }
             if worst:
                 origin["guaranteed_bandwidth_hz"] = next(iter(worst.values()))
+        design, origin = _on_file(design, parameters, base, study.variable_names, origin)
         return design, origin, tuple(study.constraints)
     structure = (table.structure or Structure()).build()
     values = {canonical(k): float(v) for k, v in table.values.items()}
@@ -128,15 +153,24 @@ def resolve_design(
     if problem is not None:
         alias = next(k for k in table.values if canonical(k) == problem[0])
         raise StudyError(source, f"design.values.{alias}", problem[1])
+    from_file: dict[str, float] = {}
+    if parameters is not None:
+        from swashlab.models.parameter_files import file_overrides
+
+        from_file = file_overrides(parameters, base, exclude=tuple(plant), kind=table.kind)
     try:
-        params = thesis(**plant)
+        params = thesis(**{**from_file, **plant})
         gains = ControllerParameters.default(**controller)
     except ValueError as exc:
         name, problem = parameter_message(exc)
         alias = next((k for k in table.values if canonical(k) == name), name)
         raise StudyError(source, f"design.values.{alias}" if alias else "design", problem) from None
     design = Design(table.kind, params, structure, gains)  # type: ignore[arg-type]
-    return design, {"from": "inline"}, None
+    origin: dict[str, Any] = {"from": "inline"}
+    if parameters is not None:
+        file = Path(parameters) if Path(parameters).is_absolute() else base / parameters
+        origin = {**origin, "parameters_file": str(file), "parameters_from_file": from_file}
+    return design, origin, None
 
 
 def apply_overrides(design: Design, overrides: Mapping[str, float], source: str) -> Design:

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from swashlab.design.analysis.threads import one_blas_thread
+from swashlab.design.progress import SILENT, Lines, Progress, as_progress, shown_value
 from swashlab.design.robustness.sweep.accumulate import Accumulator, chunk_columns, parquet_schema
 from swashlab.design.robustness.sweep.checkpoint import Parts, fingerprint, part_columns
 from swashlab.design.robustness.sweep.engine import Engine
@@ -86,7 +87,7 @@ def _same_rows(table, names, done: int, first: bool, m: int, values: np.ndarray)
 def run_sweep(
     sweep: Sweep,
     *,
-    progress: bool = True,
+    progress: Progress | bool | None = None,
     heatmap: Sequence[str] | None = None,
     engine: str = "fast",
     chunk: int = 4096,
@@ -109,7 +110,12 @@ def run_sweep(
     tasks on a Dask cluster instead of threads; this process still writes every file, in chunk
     order, so the rows are the threaded run's. An address that does not answer is refused
     before anything is written.
+
+    ``progress`` (a :class:`~swashlab.design.progress.Progress`; True: lines on stderr; None or
+    False, the default: silent) hears one phase of chunks and, after every chunk, the samples
+    done, samples/s, the stable share and the running worst cases (an ETA is the renderer's).
     """
+    progress = _progress(progress)
     for label, value in (("chunk", chunk), ("threads", threads)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise BadInput(f"{label}: must be a positive integer, got {value!r}")
@@ -122,9 +128,31 @@ def run_sweep(
         return _run(sweep, progress, hm, engine, chunk, threads, results_dir, client, dask)
 
 
+def _progress(progress: Progress | bool | None) -> Progress:
+    """``run_sweep``'s ``progress`` as a :class:`Progress` (a bool: lines on stderr or none)."""
+    if isinstance(progress, bool):
+        return Lines() if progress else SILENT
+    return as_progress(progress)
+
+
+def _shown(acc: Accumulator, rows: int, rate: float) -> dict[str, Any]:
+    """What a chunk's progress line shows: samples done, their rate, the stable share of the
+    drawn ones and the running worst cases (bandwidth [Hz], peak [dB], phase margin [°])."""
+    drawn = max(rows - 1, 1)
+    worst = acc.worst
+    return {
+        "samples": rows,
+        "samples/s": rate,
+        "stable": f"{acc.counts['stable'] / drawn:.2%}",
+        "worst bandwidth": f"{shown_value(worst['min_bandwidth_hz'].value)} Hz",
+        "worst peak": f"{shown_value(worst['max_peak_db'].value)} dB",
+        "worst PM": f"{shown_value(worst['min_phase_margin_deg'].value)}°",
+    }
+
+
 def _run(
     sweep: Sweep,
-    progress: bool,
+    progress: Progress,
     hm: Any,
     engine: str,
     chunk: int,
@@ -136,6 +164,7 @@ def _run(
     """:func:`run_sweep` after its checks; ``client`` is a Dask client or None (threads)."""
     started = time.perf_counter()
     cpu_started = time.process_time()
+    progress.note(f"sweep {sweep.name}: {sweep.row_count()} samples + nominal, {engine} engine")
     eng = Engine(sweep, engine)
     setup_seconds = time.perf_counter() - started
     info = sweep.plan.sweep
@@ -184,46 +213,41 @@ def _run(
         resumed_rows += m + first
     resume_seconds = time.perf_counter() - started - setup_seconds
 
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=n + 1,
-            initial=resumed_rows,
-            unit="sample",
-            desc=sweep.name,
-            leave=False,
-            unit_scale=True,
+    n_chunks = max(1, math.ceil(n / chunk))
+    if resumed:
+        progress.note(
+            f"sweep {sweep.name}: resumed {resumed} of {n_chunks} chunks "
+            f"({resumed_rows} samples) from {parts.folder.name}"
         )
-    try:
-        if client is None:
-            evaluated = _evaluated(items, eng, threads)
-        else:
-            from swashlab.design.robustness.sweep import cluster
+    progress.phase(f"sweep {sweep.name}", n_chunks - resumed, "chunks")
+    evaluating = time.perf_counter()
+    rows = resumed_rows
+    if client is None:
+        evaluated = _evaluated(items, eng, threads)
+    else:
+        from swashlab.design.robustness.sweep import cluster
 
-            worker_seconds: dict[str, float] = {}
-            evaluated = cluster.evaluated(client, items, sweep, engine, worker_seconds)
-        for (index, done, first, m, values), (out, fell_back) in evaluated:
-            meets = acc.add(done, first, m, values, out)
-            t = time.perf_counter()
-            parts.write(
-                index,
-                chunk_columns(done, first, m, names, values, out, meets),
-                fell_back,
-                index + 1,
-            )
-            write_seconds += time.perf_counter() - t
-            for key, count in fell_back.items():
-                fallbacks[key] = fallbacks.get(key, 0) + count
-            total = index + 1
-            if bar is not None:
-                bar.update(m + first)
-    finally:
-        if bar is not None:
-            bar.close()
+        worker_seconds: dict[str, float] = {}
+        evaluated = cluster.evaluated(client, items, sweep, engine, worker_seconds)
+    for (index, done, first, m, values), (out, fell_back) in evaluated:
+        meets = acc.add(done, first, m, values, out)
+        t = time.perf_counter()
+        parts.write(
+            index,
+            chunk_columns(done, first, m, names, values, out, meets),
+            fell_back,
+            index + 1,
+        )
+        write_seconds += time.perf_counter() - t
+        for key, count in fell_back.items():
+            fallbacks[key] = fallbacks.get(key, 0) + count
+        total = index + 1
+        rows += m + first
+        rate = (rows - resumed_rows) / max(time.perf_counter() - evaluating, 1e-9)
+        progress.step(total - resumed, **_shown(acc, rows, rate))
     if client is not None:
         eng.seconds = worker_seconds
+    progress.note(f"sweep {sweep.name}: writing {SAMPLES_FILE}, the summary and the plots")
     t = time.perf_counter()
     parts.assemble(out_dir / SAMPLES_FILE, schema, total)
     write_seconds += time.perf_counter() - t
@@ -313,8 +337,10 @@ def _run(
         "files": {"samples": SAMPLES_FILE, "summary": SUMMARY_FILE, "report": "summary.md"},
         "provenance": _provenance(),
     }
+    progress.note(f"sweep {sweep.name}: {SAMPLES_FILE} written; drawing the histograms")
     plots = {"histograms": plot_histograms(out_dir / "histograms.png", kept, stable_all, summary)}
     if hm is not None:
+        progress.note(f"sweep {sweep.name}: drawing the heatmap of {hm[0]}")
         path = plot_heatmap(
             out_dir, hm, kept[hm[0]], stable_all, hm_params[hm[1]], hm_params[hm[2]], summary
         )

@@ -51,6 +51,7 @@ __all__ = [
     "Sampler",
     "SweepFile",
     "SweepInfo",
+    "SweepModel",
     "canonical",
     "issue_message",
 ]
@@ -215,10 +216,18 @@ class DesignTable(_Table):
         return self
 
 
+class SweepModel(_Table):
+    """``[model]``: ``parameters = "FILE"``, a parameter set (e.g. from ``swashlab identify``,
+    relative to the sweep file) under the design; the design's own values win over it."""
+
+    parameters: Annotated[str, Field(min_length=1)]
+
+
 class SweepFile(_Table):
     """The whole file; build it with :func:`load_sweep` or :meth:`Sweep.from_dict`."""
 
     sweep: SweepInfo
+    model: SweepModel | None = None
     design: DesignTable
     ranges: dict[str, Range]
     constraints: Annotated[tuple[Constraint, ...], Field(strict=False)] | None = None

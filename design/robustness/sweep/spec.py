@@ -62,7 +62,8 @@ class Sweep:
         """
         plan = validate_file(SweepFile, data, source, "sweep", issue_message)
         base = base_dir if base_dir is not None else Path.cwd()
-        design, origin, study_constraints = resolve_design(plan.design, source, base)
+        parameters = plan.model.parameters if plan.model is not None else None
+        design, origin, study_constraints = resolve_design(plan.design, source, base, parameters)
         if overrides:
             design = apply_overrides(design, overrides, source)
             origin = {**origin, "overrides": {k: float(v) for k, v in overrides.items()}}
@@ -167,12 +168,15 @@ def load_sweep(
     *,
     design: Mapping[str, Any] | None = None,
     overrides: Mapping[str, float] | None = None,
+    parameters: str | Path | None = None,
 ) -> Sweep:
     """Read and validate a sweep file; every problem is one :class:`StudyError` line.
 
     ``design`` replaces the file's ``[design]`` table (its paths relative to the current
-    folder, as a command line gives them); ``overrides`` change single design values. Both
-    enter the sweep's hash, so stored results of the plain file are not taken for theirs.
+    folder, as a command line gives them); ``overrides`` change single design values;
+    ``parameters`` (``--params FILE``, relative to the current folder) replaces the file's
+    ``[model] parameters``. All enter the sweep's hash, as does the parameter file's content,
+    so stored results of the plain file are not taken for theirs.
     """
     label = str(path)
     file = Path(path)
@@ -187,6 +191,13 @@ def load_sweep(
     if design is not None or overrides:
         extra = {"design": data.get("design") if design else None, "overrides": overrides}
         digest.update(json.dumps(extra, sort_keys=True, default=str).encode())
+    if parameters is not None:
+        data = {**data, "model": {"parameters": str(Path(parameters).resolve())}}
+    model = data.get("model")
+    if isinstance(model, dict) and isinstance(model.get("parameters"), str):
+        file = base / model["parameters"]  # an absolute path stays itself
+        if file.is_file():
+            digest.update(b"parameters:" + hashlib.sha256(file.read_bytes()).digest())
     return Sweep.from_dict(
         data, source=label, base_dir=base, file_hash=digest.hexdigest(), overrides=overrides
     )
