@@ -14,7 +14,6 @@ completed trials equal the uninterrupted run's trial for trial (test_kills.check
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
 import sys
 import tempfile
@@ -24,14 +23,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _load(name: str, path: Path):
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 sys.path.insert(0, str(ROOT / "tests" / "study"))
+from bench_workers import _load  # noqa: E402  (benchmarks/ is the script's folder)
+
 kit = _load("test_kills", ROOT / "tests" / "study" / "test_kills.py")
 
 
