@@ -143,8 +143,9 @@ def _single_thread_blas() -> None:
     scoped :func:`~swashlab.design.analysis.threads.one_blas_thread` then does the work)."""
     if "numpy" in sys.modules:
         return
-    names = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
-    if any(os.environ.get(name) for name in (*names, "OMP_NUM_THREADS")):
+    from swashlab.design.analysis.threads import user_fixed  # light: no numpy
+
+    if any(user_fixed(api) for api in ("openblas", "mkl", "blis", "flexiblas")):
         return
     os.environ.update(SINGLE_THREAD_BLAS)
 
