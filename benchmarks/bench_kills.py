@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 sys.path.insert(0, str(ROOT / "tests" / "study"))
-from bench_workers import _load  # noqa: E402  (benchmarks/ is the script's folder)
+from bench_workers import _load, postgres_server  # noqa: E402  (benchmarks/: the script's folder)
 
 kit = _load("test_kills", ROOT / "tests" / "study" / "test_kills.py")
 
@@ -37,39 +37,30 @@ def main() -> None:
     args = parser.parse_args()
     backend = "postgresql" if args.storage == "postgres" else "journal"
     print(f"load average at start: {os.getloadavg()}")
-    server = None
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, postgres_server(backend == "postgresql") as server:
         tmp = Path(tmp)
-        try:
-            storage = ""
-            if backend == "postgresql":
-                conftest = _load("swashlab_test_conftest", ROOT / "tests" / "conftest.py")
-                server = conftest.PostgresServer(conftest.postgres_bin())
-                storage = server.create_database("kills")
-            started = time.perf_counter(), time.process_time()
-            (ref,) = kit.drive([[str(kit.write_study(tmp / "ref", trials=kit.BUDGET)), 0, "x"]])
-            runs = kit.kill_and_resume(tmp / "killed", storage, backend, args.kills, args.seed)
-            wall = time.perf_counter() - started[0]
-            for k, r in enumerate(runs):
-                print(
-                    f"run {k:2d}: kill at write {r['at']:3d} {r['mode']:6s} -> {r['end']:8s} "
-                    f"in {r.get('killed_in', '-'):22s} first write {r.get('first_write_s', 0):5.2f}"
-                    f" s, run {r['seconds']:5.1f} s, mid-batch {r['mid_batch']:2d}, "
-                    f"mid-trial {r['mid_trial']}, states {r['states']}"
-                )
-            killed = runs[:-1]
-            firsts = sorted(r["first_write_s"] for r in runs if "first_write_s" in r)
+        storage = server.create_database("kills") if server else ""
+        started = time.perf_counter(), time.process_time()
+        (ref,) = kit.drive([[str(kit.write_study(tmp / "ref", trials=kit.BUDGET)), 0, "x"]])
+        runs = kit.kill_and_resume(tmp / "killed", storage, backend, args.kills, args.seed)
+        wall = time.perf_counter() - started[0]
+        for k, r in enumerate(runs):
             print(
-                f"{backend}: {len(killed)} kills, {sum(r['mid_batch'] > 0 for r in killed)} "
-                f"mid-batch, {sum(r['mid_trial'] > 0 for r in killed)} mid-trial; restart to "
-                f"first write max {firsts[-1]:.2f} s, median {firsts[len(firsts) // 2]:.2f}"
-                f" s; uninterrupted run {ref['seconds']:.1f} s; all {wall:.0f} s wall"
+                f"run {k:2d}: kill at write {r['at']:3d} {r['mode']:6s} -> {r['end']:8s} "
+                f"in {r.get('killed_in', '-'):22s} first write {r.get('first_write_s', 0):5.2f}"
+                f" s, run {r['seconds']:5.1f} s, mid-batch {r['mid_batch']:2d}, "
+                f"mid-trial {r['mid_trial']}, states {r['states']}"
             )
-            kit.check(tmp / "killed", storage, runs, tmp / "ref")
-            print("check passed: never decreased, none RUNNING, trial for trial = uninterrupted")
-        finally:
-            if server:
-                server.stop()
+        killed = runs[:-1]
+        firsts = sorted(r["first_write_s"] for r in runs if "first_write_s" in r)
+        print(
+            f"{backend}: {len(killed)} kills, {sum(r['mid_batch'] > 0 for r in killed)} "
+            f"mid-batch, {sum(r['mid_trial'] > 0 for r in killed)} mid-trial; restart to "
+            f"first write max {firsts[-1]:.2f} s, median {firsts[len(firsts) // 2]:.2f}"
+            f" s; uninterrupted run {ref['seconds']:.1f} s; all {wall:.0f} s wall"
+        )
+        kit.check(tmp / "killed", storage, runs, tmp / "ref")
+        print("check passed: never decreased, none RUNNING, trial for trial = uninterrupted")
     print(f"load average at end: {os.getloadavg()}")
 
 

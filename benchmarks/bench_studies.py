@@ -12,6 +12,10 @@ Each job's process CPU time (user + system) is printed beside its wall time: on 
 shared with other work the CPU ratio is the steadier one.
 
     python benchmarks/bench_studies.py --baseline /tmp/base [--jobs main robust] [--repeat 2]
+        [--one-core]   # also this tree without forked work (SWASHLAB_FORK=0), interleaved
+
+This tree forks its independent work while a core is free (``swashlab.design.forking``); under
+load it runs serially unless ``SWASHLAB_FORK=1`` is set for the benchmark.
 """
 
 from __future__ import annotations
@@ -141,11 +145,11 @@ def child(job: str, workdir: Path) -> None:
     )
 
 
-def _run_tree(tree: Path | None, job: str) -> dict:
+def _run_tree(tree: Path | None, job: str, extra_env: dict | None = None) -> dict:
     """Run ``job`` in a subprocess with ``swashlab`` from ``tree`` (None: the installed one)."""
     with tempfile.TemporaryDirectory(prefix="bench-studies-") as tmp:
         tmp_path = Path(tmp)
-        env = dict(os.environ)
+        env = {**os.environ, **(extra_env or {})}
         source = ROOT if tree is None else tree
         shutil.copytree(source / "studies", tmp_path / "studies", ignore=_no_results)
         if tree is not None:  # a folder mapping swashlab -> the tree, ahead of the install
@@ -190,12 +194,24 @@ def _print(job: str, runs: dict[str, dict]) -> None:
     print(f"  {'cpu (user+sys)':<16}" + "".join(f"{runs[k]['cpu']:>13.2f}s" for k in labels))
     for k in labels:
         print(f"  {k}: {json.dumps(runs[k]['result'], default=str)[:1500]}")
+    for k in labels:
+        if k.startswith("one-core#"):
+            mine = runs["this" if k == "one-core#1" else f"this#{k.removeprefix('one-core#')}"]
+            share = runs[k]["wall"] / mine["wall"]
+            print(f"  ratio {k}/this (wall; what the second core adds): {share:.2f}x")
     if "baseline" in runs:
         base = runs["baseline"]["wall"]
         for k in labels[1:]:
             print(f"  ratio baseline/{k} (wall): {base / runs[k]['wall']:.2f}x")
             cpu = runs["baseline"]["cpu"] / runs[k]["cpu"]
             print(f"  ratio baseline/{k} (cpu, less sensitive to the load): {cpu:.2f}x")
+            mine, theirs = runs[k]["result"], runs["baseline"]["result"]
+            if job == "main" and mine["objective"] is not None and theirs["objective"]:
+                ok = mine["feasible"] and mine["objective"] >= theirs["objective"] * (1 - 1e-12)
+                print(
+                    f"  objective {k} {mine['objective']!r} Hz vs baseline "
+                    f"{theirs['objective']!r} Hz: feasible and no worse: {bool(ok)}"
+                )
 
 
 def main() -> None:
@@ -203,6 +219,11 @@ def main() -> None:
     parser.add_argument("--baseline", type=Path, help="a worktree of the commit to compare with")
     parser.add_argument("--jobs", nargs="+", choices=list(JOBS), default=list(JOBS))
     parser.add_argument("--repeat", type=int, default=1, help="runs of this tree per job")
+    parser.add_argument(
+        "--one-core",
+        action="store_true",
+        help="also run this tree with SWASHLAB_FORK=0 (no forked work: what the second core adds)",
+    )
     parser.add_argument("--child", choices=list(JOBS), help=argparse.SUPPRESS)
     parser.add_argument("--workdir", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -215,12 +236,14 @@ def main() -> None:
         if args.baseline:
             runs["baseline"] = _run_tree(args.baseline.resolve(), job)
         for i in range(args.repeat):
+            if args.one_core:
+                runs[f"one-core#{i + 1}"] = _run_tree(None, job, {"SWASHLAB_FORK": "0"})
             runs["this" if i == 0 else f"this#{i + 1}"] = _run_tree(None, job)
         _print(job, runs)
-        if args.repeat > 1:
+        if args.repeat > 1 or args.one_core:
             same = len(
                 {json.dumps(r["result"]["variables"]) for k, r in runs.items() if k != "baseline"}
-            )
+            )  # the one-core runs too: forking must not change the result
             print(f"  same result on every run of this tree: {same == 1}")
     print(f"\nload average at end: {os.getloadavg()}")
 

@@ -19,12 +19,17 @@ closed and broken loop), the same with ``map(N, "thread", 2)``, and the compiled
 ``--ratio-samples`` prints the issue-13 ratios measured in one run, CPU and wall: the engine
 (matrices + every metric) against a bare ``numpy.linalg.eig`` of the same matrices, one thread,
 interleaved, the best of ``--repeat`` and the median of the pairs' ratios (robust to a
-loaded machine); the same two with a 2-thread pool over 4096-sample
-chunks on ``--threads-samples`` samples (and half of them, for the per-sample scaling); the
-python-control loop (``bench_batch_metrics.python_control_loop``, bandwidth and peak only) on
-``--control-samples`` of the same systems against the engine. It runs on an older checkout
+loaded machine); the same two with a 2-thread pool over 4096-sample chunks on
+``--threads-samples`` samples (e.g. 1000000), in ``--repeat`` interleaved blocks whose
+matrices are made one block at a time; the python-control loop
+(``bench_batch_metrics.python_control_loop``, bandwidth and peak only) on ``--control-samples``
+of the same systems against the engine. It runs on an older checkout
 too (``PYTHONPATH`` mapping ``swashlab`` to it), which gives the before figures. ``--sweep``
-names another sweep file (e.g. a copy of ``studies/`` whose study has a result).
+names another sweep file (e.g. a copy of ``studies/`` whose study has a result). The last line
+sums up the three ratios of issue 13::
+
+    python benchmarks/bench_sweep.py --samples 0 --matrix-samples 0 --batch-samples 0 \
+        --ratio-samples 20000 --threads-samples 1000000 --control-samples 100 --repeat 7
 """
 
 from __future__ import annotations
@@ -115,6 +120,41 @@ def _chunks(values: np.ndarray, chunk: int = 4096) -> list[np.ndarray]:
     return [values[i : i + chunk] for i in range(0, values.shape[0], chunk)]
 
 
+def _eig_only(a: np.ndarray) -> None:
+    """A bare ``numpy.linalg.eig`` of a stack (results dropped, so 10⁶ of them fit)."""
+    np.linalg.eig(a)
+
+
+def threads_ratio(sweep, engine, m: int, blocks: int) -> float:
+    """Engine / bare eig with a 2-thread pool over 4096-sample chunks of ``m`` samples, wall.
+
+    The samples go in ``blocks`` blocks, each timed bare eig then engine (interleaved, so that
+    a change of the machine's load hits both); the matrices of a block are made before its
+    eig is timed and dropped after (one block's matrices in memory, not 10⁶ of them).
+    """
+    u = next(sample_unit("sobol", len(sweep.variables), m, seed=2, chunk=m))
+    values = scale_unit(u, sweep.low, sweep.high)
+    t_eig = t_eng = 0.0
+    pairs = []
+    size = -(-m // max(blocks, 1))
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for i in range(0, m, size):
+            vals = _chunks(values[i : i + size])
+            mats = [engine.fast.matrices(v)["A"] for v in vals]
+            e, _ = _clock(lambda mats=mats: list(pool.map(_eig_only, mats)))
+            del mats
+            g, _ = _clock(lambda vals=vals: [None for _ in pool.map(engine, vals)])
+            t_eig, t_eng = t_eig + e, t_eng + g
+            pairs.append(g / e)
+    print(
+        f"  2 threads, {m} samples in {len(pairs)} interleaved blocks, wall: bare eig "
+        f"{t_eig:.1f} s ({t_eig / m * 1e6:.1f} µs/sample), engine {t_eng:.1f} s "
+        f"({t_eng / m * 1e6:.1f} µs/sample): engine/eig {t_eng / t_eig:.2f} (sums); "
+        f"median of the blocks {np.median(pairs):.2f}; peak RSS {_peak_rss_mb():.0f} MB"
+    )
+    return t_eng / t_eig
+
+
 def ratios(sweep, n: int, n_threads: int, n_control: int, repeat: int) -> None:
     """Engine / bare eig (1 and 2 threads) and python-control loop / engine, in one run."""
     from threadpoolctl import threadpool_limits
@@ -134,6 +174,7 @@ def ratios(sweep, n: int, n_threads: int, n_control: int, repeat: int) -> None:
     A = fast.matrices(values)["A"]
     load = os.getloadavg()[0]
     print(f"\nratios in one run ({state}; load average {load:.2f} on {os.cpu_count()} CPUs)")
+    summary = {}
     with threadpool_limits(1):
         engine(values[:256])  # warm-up
         eig, eng = [], []
@@ -144,6 +185,7 @@ def ratios(sweep, n: int, n_threads: int, n_control: int, repeat: int) -> None:
             e = min(x[k] for x in eig)
             g = min(x[k] for x in eng)
             pair = np.array([b[k] / a[k] for a, b in zip(eig, eng, strict=True)])
+            summary.setdefault("one", np.median(pair))  # CPU first
             print(
                 f"  1 thread, {n} samples, {label}: bare eig {e / n * 1e6:.1f} µs/sample, "
                 f"engine {g / n * 1e6:.1f} µs/sample: engine/eig {g / e:.2f} (best/best); "
@@ -151,18 +193,8 @@ def ratios(sweep, n: int, n_threads: int, n_control: int, repeat: int) -> None:
                 f"(quartiles {np.percentile(pair, 25):.2f}-{np.percentile(pair, 75):.2f})"
             )
         per_sample = min(x[1] for x in eng) / n  # CPU: robust to the machine's load
-        for m in sorted({max(n_threads // 2, 1), n_threads}):
-            u = next(sample_unit("sobol", len(sweep.variables), m, seed=2, chunk=m))
-            vals = _chunks(scale_unit(u, sweep.low, sweep.high))
-            mats = [fast.matrices(v)["A"] for v in vals]
-            with ThreadPoolExecutor(max_workers=2) as pool:
-                t_eig, _ = _clock(lambda mats=mats: list(pool.map(np.linalg.eig, mats)))
-                t_eng, _ = _clock(lambda vals=vals: list(pool.map(engine, vals)))
-            print(
-                f"  2 threads, {m} samples, wall: bare eig {t_eig:.1f} s "
-                f"({t_eig / m * 1e6:.1f} µs/sample), engine {t_eng:.1f} s "
-                f"({t_eng / m * 1e6:.1f} µs/sample): engine/eig {t_eng / t_eig:.2f}"
-            )
+        if n_threads:
+            summary["two"] = threads_ratio(sweep, engine, n_threads, max(repeat, 2))
     if n_control:
         sys.path.insert(0, str(Path(__file__).resolve().parent))
         import warnings
@@ -175,11 +207,18 @@ def ratios(sweep, n: int, n_threads: int, n_control: int, repeat: int) -> None:
         with warnings.catch_warnings(), threadpool_limits(1):
             warnings.simplefilter("ignore")
             _, cpu = _clock(lambda: python_control_loop(m["A"], b, c, d, np.logspace(-1, 4, 400)))
+        summary["control"] = cpu / n_control / per_sample
         print(
             f"  python-control loop, {n_control} of the same systems: "
             f"{cpu / n_control * 1e6:.0f} µs/sample; loop/engine "
-            f"{cpu / n_control / per_sample:.0f}x (CPU, one BLAS thread, engine as above)"
+            f"{summary['control']:.0f}x (CPU, one BLAS thread, engine as above)"
         )
+    parts = [f"engine/eig 1 thread {summary['one']:.2f} (target <= 1.5)"]
+    if "two" in summary:
+        parts.append(f"2 threads {n_threads} samples {summary['two']:.2f} (<= 1.6)")
+    if "control" in summary:
+        parts.append(f"python-control/engine {summary['control']:.0f}x (>= 1000)")
+    print("issue-13 ratios: " + "; ".join(parts))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import importlib.util
 import itertools
 import os
@@ -21,7 +22,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import optuna
 
@@ -35,6 +38,21 @@ def _load(name: str, path: Path):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+@contextlib.contextmanager
+def postgres_server(wanted: bool) -> Iterator[Any]:
+    """A real PostgreSQL server (tests/conftest.py's) for the block, stopped after; None if not
+    ``wanted``."""
+    if not wanted:
+        yield None
+        return
+    conftest = _load("swashlab_test_conftest", ROOT / "tests" / "conftest.py")
+    server = conftest.PostgresServer(conftest.postgres_bin())
+    try:
+        yield server
+    finally:
+        server.stop()
 
 
 kit = _load("test_workers", ROOT / "tests" / "study" / "test_workers.py")
@@ -128,11 +146,7 @@ def main() -> None:
             f"(scaling efficiency {two / one / 2:.0%} on {os.cpu_count()} cores)"
         )
         print(f"journal storage cost: {storage_ms_per_trial('', tmp):.1f} ms/trial")
-        server = None
-        if args.postgres:
-            conftest = _load("swashlab_test_conftest", ROOT / "tests" / "conftest.py")
-            server = conftest.PostgresServer(conftest.postgres_bin())
-        try:
+        with postgres_server(args.postgres) as server:
             if server:
                 url = server.create_database("bench")
                 print(f"postgresql storage cost: {storage_ms_per_trial(url, tmp):.1f} ms/trial")
@@ -146,9 +160,6 @@ def main() -> None:
                     got = kills(tmp / "pgkilled", args.kills, url)
                     same = got.pop("params") == reference
                     print(f"postgresql, {args.kills} kills: {got}; search = uninterrupted: {same}")
-        finally:
-            if server:
-                server.stop()
     print(f"load average at end: {os.getloadavg()}")
 
 

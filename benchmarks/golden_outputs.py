@@ -3,10 +3,14 @@
 A refactor must not change an answer. ``record`` runs every shipped study at its quick budget,
 every README command and a 10⁴-sample sweep with a given ``swashlab`` executable, in a fresh
 copy of ``studies/``, and keeps what they print and write; ``compare`` checks two recordings:
-text byte for byte after masking what legitimately differs (timestamps, durations, paths,
-versions, sha256 of the code), Parquet tables and MAT files value for value.
+text byte for byte after masking what legitimately differs (timestamps, wall-clock durations and
+the report columns of them, progress heartbeats, paths, versions, sha256 of the code; never a
+computed number), Parquet tables and MAT files value for value; caches, worker leases
+("host pid") and Optuna's journal are not compared (:data:`SKIPPED`).
 
     python benchmarks/golden_outputs.py record --swashlab .venv/bin/swashlab --out /tmp/after
+    python benchmarks/golden_outputs.py record --swashlab .venv/bin/swashlab \
+        --pythonpath /tmp/head9pp --tree /tmp/head9 --out /tmp/before  # another tree's code
     python benchmarks/golden_outputs.py compare /tmp/before /tmp/after
 """
 
@@ -91,7 +95,11 @@ print({k: v.tolist() for k, v in sorted(batch.evaluate([[0.15, 0.5], [0.2, 1.0]]
 MASKS: tuple[tuple[re.Pattern[str], str], ...] = (
     (re.compile(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(\.\d+)?([+-]\d\d:\d\d|Z)?"), "<time>"),
     (re.compile(r"\d{4}-\d\d-\d\d \d\d:\d\d(:\d\d)?( UTC)?"), "<time>"),
-    (re.compile(r"\b\d+(\.\d+)?\s?(s|ms|min)\b(?![a-z])"), "<dur>"),
+    # a duration in text ("in 65.6 s", "1401 ms"), not a simulated span ("30 s simulated")
+    (re.compile(r"\b\d+(\.\d+)?\s?(s|ms|min)\b(?![a-z])(?! simulated)"), "<dur>"),
+    (re.compile(r"\[\s*<dur>\]"), "[<dur>]"),  # progress lines pad their elapsed time
+    # progress heartbeats: which iterations get a line depends on the wall clock
+    (re.compile(r"^\[<dur>\] [^\n]*, iteration \d+, [^\n]*\n", re.MULTILINE), ""),
     (
         re.compile(r"\"(wall_time_s|elapsed_s|seconds|duration_s|time_s|wall_s)\": [0-9.e+-]+"),
         r'"\1": <dur>',
@@ -105,25 +113,76 @@ MASKS: tuple[tuple[re.Pattern[str], str], ...] = (
         r'"\1": <v>',
     ),
     (re.compile(r"\"\w*seconds\w*\": [0-9.e+-]+"), '"seconds": <dur>'),
-    (re.compile(r"run time \[s\](</td><td class=\"num\">| \| )[0-9.]+"), r"run time [s]\1<dur>"),
+    (re.compile(r"(\"\w*seconds\w*\": )\{[^{}]*\}"), r"\1<dur>"),  # {"eig": 10.7, ...}
+    (re.compile(r"\"us_per_sample\": [0-9.e+-]+"), '"us_per_sample": <µs>'),
     (re.compile(r"[0-9.]+ µs/sample"), "<µs>/sample"),
     (re.compile(r"/[\w./-]*golden[\w./-]*"), "<path>"),
+    (re.compile(r'File "[^"]+", line \d+'), 'File "<path>", line <n>'),  # tracebacks
+    (re.compile(r"^Matplotlib is building the font cache.*\n?", re.MULTILINE), ""),
 )
+"""(pattern, placeholder): timestamps, durations, versions, code hashes, paths, cache notes."""
+
+TIMING_COLUMNS = ("time [s]",)
+"""Report table columns of wall-clock seconds (not "rise [s]", "settling [s]": physics)."""
+TIMING_ROWS = ("run time [s]",)
+"""Report table rows (first cell) of wall-clock seconds."""
+SKIPPED = (".cache/", ".config/", ".lease", "timings.json", "optuna-journal")
+"""Recorded files not compared: caches under HOME (font list, compiled kernels named by the
+code's hash), worker leases ("host pid"), the recorder's own timings, Optuna's journal."""
+_CELL = re.compile(r"(<t[dh][^>]*>)(.*?)(</t[dh]>)")
+
+
+def _mask_tables(text: str) -> str:
+    """Markdown and HTML table cells under :data:`TIMING_COLUMNS` or in :data:`TIMING_ROWS`."""
+    out, timing = [], set()
+    for line in text.splitlines(keepends=True):
+        html = bool(_CELL.search(line))
+        if html:
+            cells = [m[2] for m in _CELL.finditer(line)]
+        elif line.startswith("|"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        else:
+            timing = timing if line.startswith("<tbody>") else set()
+            out.append(line)
+            continue
+        if any(c in TIMING_COLUMNS for c in cells):  # a header: the columns of what follows
+            timing, masked = {k for k, c in enumerate(cells) if c in TIMING_COLUMNS}, set()
+        else:
+            masked = set(range(1, len(cells))) if cells[0] in TIMING_ROWS else timing
+        out.append(_mask_cells(line, cells, masked, html) if masked else line)
+    return "".join(out)
+
+
+def _mask_cells(line: str, cells: list[str], masked: set[int], html: bool) -> str:
+    if not html:
+        return (
+            "| " + " | ".join("<dur>" if k in masked else c for k, c in enumerate(cells)) + " |\n"
+        )
+    parts, end = [], 0
+    for k, m in enumerate(_CELL.finditer(line)):
+        parts += [line[end : m.start(2)], "<dur>" if k in masked else m[2]]
+        end = m.end(2)
+    return "".join(parts) + line[end:]
 
 
 def mask(text: str) -> str:
     """Text with what may legitimately differ between two runs replaced by placeholders."""
     for pattern, replacement in MASKS:
         text = pattern.sub(replacement, text)
-    return text
+    return _mask_tables(text)
 
 
-def record(swashlab: Path, out: Path) -> None:
-    """Run every command in a fresh copy of studies/ under ``out/work`` and keep the outputs."""
+def record(swashlab: Path, out: Path, pythonpath: str | None = None, tree: Path = ROOT) -> None:
+    """Run every command in a fresh copy of ``tree/studies`` under ``out/work``; keep the outputs.
+
+    ``pythonpath`` (a folder mapping ``swashlab.models``/``swashlab.design``) runs another
+    tree's code with the same executable and venv.
+    """
+    extra = {"PYTHONPATH": pythonpath} if pythonpath else {}
     if out.exists():
         shutil.rmtree(out)
     work = out / "work"
-    shutil.copytree(ROOT / "studies", work / "studies", ignore=shutil.ignore_patterns("results"))
+    shutil.copytree(tree / "studies", work / "studies", ignore=shutil.ignore_patterns("results"))
     (work / "figures").mkdir()
     log = []
     for index, args in enumerate(COMMANDS):
@@ -138,6 +197,7 @@ def record(swashlab: Path, out: Path) -> None:
                 "OPENBLAS_NUM_THREADS": "1",
                 "HOME": str(out),
                 "MPLBACKEND": "Agg",
+                **extra,
             },
         )
         seconds = time.perf_counter() - start
@@ -154,7 +214,7 @@ def record(swashlab: Path, out: Path) -> None:
         cwd=work,
         capture_output=True,
         text=True,
-        env={"PATH": "/usr/bin:/bin", "OPENBLAS_NUM_THREADS": "1"},
+        env={"PATH": "/usr/bin:/bin", "OPENBLAS_NUM_THREADS": "1", **extra},
     )
     (out / "python-example.out").write_text(done.stdout + done.stderr, encoding="utf-8")
     (out / "timings.json").write_text(json.dumps(log, indent=1), encoding="utf-8")
@@ -182,6 +242,9 @@ def _compare_mat(a: Path, b: Path) -> str | None:
         if va.dtype.kind in "fciub":
             if not np.array_equal(va, vb, equal_nan=True):
                 return f"{key} differs"
+        elif va.dtype.kind in "US":  # text (the record's JSON): masked, not its dtype's length
+            if [mask(str(x)) for x in va.flat] != [mask(str(x)) for x in vb.flat]:
+                return f"{key} differs"
         elif mask(repr(va)) != mask(repr(vb)):
             return f"{key} differs"
     return None
@@ -192,10 +255,9 @@ def compare(before: Path, after: Path) -> int:
     differences = []
     names = {p.relative_to(before) for p in before.rglob("*") if p.is_file()}
     names |= {p.relative_to(after) for p in after.rglob("*") if p.is_file()}
-    for name in sorted(names):
+    skipped = {name for name in names if any(part in name.as_posix() for part in SKIPPED)}
+    for name in sorted(names - skipped):
         a, b = before / name, after / name
-        if name.name == "timings.json" or "optuna-journal" in name.name:
-            continue
         if not (a.exists() and b.exists()):
             differences.append(f"{name}: only in {'after' if b.exists() else 'before'}")
             continue
@@ -206,8 +268,10 @@ def compare(before: Path, after: Path) -> int:
         elif a.suffix == ".png":
             problem = None if a.read_bytes() == b.read_bytes() else "image differs"
         else:
-            ta = mask(a.read_text(encoding="utf-8", errors="replace"))
-            tb = mask(b.read_text(encoding="utf-8", errors="replace"))
+            ta, tb = (
+                mask(p.read_text(encoding="utf-8", errors="replace").replace(str(root), "<root>"))
+                for p, root in ((a, before.absolute()), (b, after.absolute()))
+            )
             problem = None
             if ta != tb:
                 line = next(
@@ -225,7 +289,10 @@ def compare(before: Path, after: Path) -> int:
             differences.append(f"{name}: {problem}")
     for line in differences:
         print(line)
-    print(f"{len(names)} files compared, {len(differences)} differ")
+    print(
+        f"{len(names) - len(skipped)} files compared ({len(skipped)} skipped: caches, leases, "
+        f"journals), {len(differences)} differ"
+    )
     return 1 if differences else 0
 
 
@@ -235,12 +302,14 @@ def main() -> int:
     rec = commands.add_parser("record")
     rec.add_argument("--swashlab", type=Path, required=True)
     rec.add_argument("--out", type=Path, required=True)
+    rec.add_argument("--pythonpath", help="PYTHONPATH for the commands (another tree's code)")
+    rec.add_argument("--tree", type=Path, default=ROOT, help="checkout whose studies/ to copy")
     cmp = commands.add_parser("compare")
     cmp.add_argument("before", type=Path)
     cmp.add_argument("after", type=Path)
     args = parser.parse_args()
     if args.command == "record":
-        record(args.swashlab.absolute(), args.out.absolute())
+        record(args.swashlab.absolute(), args.out.absolute(), args.pythonpath, args.tree)
         return 0
     return compare(args.before, args.after)
 

@@ -21,7 +21,7 @@ import json
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -39,12 +39,10 @@ __all__ = [
     "write_parameter_file",
 ]
 
-_KEYS = ("value", "unit", "interval", "source")
-
 
 @dataclass(frozen=True)
 class ParameterEntry:
-    """One datasheet line of a file: value (SI), unit, optional 95 % interval, source."""
+    """One datasheet line of a file: value (SI), unit, source, optional 95 % interval."""
 
     value: float
     unit: str
@@ -52,14 +50,22 @@ class ParameterEntry:
     interval: tuple[float, float] | None = None
 
 
+_KEYS = tuple(f.name for f in fields(ParameterEntry))
+"""The keys a file's parameter table may have: :class:`ParameterEntry`'s fields."""
+
+
 @dataclass(frozen=True)
 class ParameterFile:
     """A parameter set read from a file: the plant set and the additions it also names."""
 
     path: str
+    """The file as it was named (errors and provenance quote it)."""
     parameters: PlantParameters
+    """The default set with the file's values applied."""
     entries: Mapping[str, ParameterEntry]
+    """The ``[parameters.NAME]`` lines the file sets, as written."""
     additions: Mapping[str, ParameterEntry] = field(default_factory=dict)
+    """The ``[additions.NAME]`` lines: identified model additions, not plant values."""
     meta: Mapping[str, str] = field(default_factory=dict)
 
     def overrides(self) -> dict[str, float]:
@@ -72,7 +78,7 @@ def _entry(label: str, where: str, data: Any, unit: str | None) -> ParameterEntr
         if isinstance(data, int | float) and not isinstance(data, bool):
             data = {"value": data}
         else:
-            raise FileError(label, where, "must be a table with value, unit, interval, source")
+            raise FileError(label, where, f"must be a table with {', '.join(_KEYS)}")
     extra = sorted(set(data) - set(_KEYS))
     if extra:
         raise FileError(label, f"{where}.{extra[0]}", f"unknown key; expected {', '.join(_KEYS)}")

@@ -9,16 +9,18 @@ consistent model; ``docs/parameters.md`` explains each choice.
 >>> p = thesis()
 >>> round(p.hydraulic_natural_frequency_hz(p.one_mass_total_mass), 1)
 91.0
->>> p.replace(rotor_mass=-1.0)
-Traceback (most recent call last):
-...
-ValueError: parameter rotor_mass: must be > 0 kg, got -1.0
+>>> try:
+...     p.replace(rotor_mass=-1.0)
+... except ValueError as error:  # a BadInput
+...     print(error)
+parameter rotor_mass: must be > 0 kg, got -1.0
 """
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -31,19 +33,56 @@ __all__ = [
     "ParameterInfo",
     "ParameterSet",
     "PlantParameters",
+    "nonnegative",
     "parameter_info",
     "parse_assignments",
+    "positive",
     "suggest",
     "thesis",
 ]
 
 
 class ParameterSet:
-    """Base of the frozen dataclasses of float parameters (plant, controller): their names in
-    declaration order (the layout of the models' parameter vector) and validated copies."""
+    """Base of the frozen dataclasses of float parameters (plant, rig, controller): their names
+    in declaration order (the layout of the models' parameter vector) and validated copies."""
 
     UNKNOWN: ClassVar[str] = "unknown parameter name"
     """What an unknown name is told: ``parameter NAME: <UNKNOWN>``."""
+    EXCEEDS: ClassVar[tuple[tuple[str, str], ...]] = ()
+    """Pairs ``(high, low)`` of same-unit parameters: ``high`` must be larger than ``low``."""
+
+    def __post_init__(self) -> None:
+        """:class:`BadInput` naming the first field that is no finite number of its datasheet
+        sign (:func:`positive`, :func:`nonnegative`), then the first broken :attr:`EXCEEDS`."""
+        for info in self.info():
+            value = getattr(self, info.name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise BadInput(f"parameter {info.name}: must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise BadInput(f"parameter {info.name}: must be finite, got {value!r}")
+            if info.positive and value <= 0:
+                raise BadInput(f"parameter {info.name}: must be > 0 {info.unit}, got {value!r}")
+            if info.nonneg and value < 0:
+                raise BadInput(f"parameter {info.name}: must be >= 0 {info.unit}, got {value!r}")
+        for high, low in self.EXCEEDS:
+            if getattr(self, high) <= getattr(self, low):
+                unit = next(info.unit for info in self.info() if info.name == low)
+                raise BadInput(
+                    f"parameter {high}: must exceed {low} ({getattr(self, low)} {unit}), "
+                    f"got {getattr(self, high)}"
+                )
+
+    @classmethod
+    @functools.cache
+    def info(cls) -> tuple[ParameterInfo, ...]:
+        """The datasheet lines of the fields (declared by :func:`positive`, :func:`nonnegative`)."""
+        return tuple(ParameterInfo(f.name, **f.metadata) for f in dataclasses.fields(cls))
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, float], overrides: Mapping[str, float]) -> Self:
+        """The set of ``values`` with ``overrides`` (validated names, floats) applied."""
+        cls.check_names(overrides)
+        return cls(**{**values, **{k: float(v) for k, v in overrides.items()}})
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
@@ -79,17 +118,26 @@ def suggest(name: str, candidates: Iterable[str]) -> str:
     return f" (did you mean {close[0]}?)" if close else ""
 
 
-def _p(unit: str, meaning: str, source: str, *, positive: bool = True, nonneg: bool = False) -> Any:
-    """A dataclass field with its datasheet line in the metadata."""
+def _datasheet_field(unit: str, meaning: str, source: str, positive: bool) -> Any:
     return field(
         metadata={
             "unit": unit,
             "meaning": meaning,
             "source": source,
-            "positive": positive and not nonneg,
-            "nonneg": nonneg,
+            "positive": positive,
+            "nonneg": not positive,
         }
     )
+
+
+def positive(unit: str, meaning: str, source: str) -> Any:
+    """A dataclass field whose value must be > 0, with its datasheet line in the metadata."""
+    return _datasheet_field(unit, meaning, source, positive=True)
+
+
+def nonnegative(unit: str, meaning: str, source: str) -> Any:
+    """A dataclass field whose value must be >= 0, with its datasheet line in the metadata."""
+    return _datasheet_field(unit, meaning, source, positive=False)
 
 
 @dataclass(frozen=True)
@@ -112,128 +160,182 @@ class PlantParameters(ParameterSet):
     """
 
     # --- supply and fluid -------------------------------------------------------------------
-    supply_pressure: float = _p("Pa", "supply pressure P_S (absolute)", "thesis 1.1.2: 20.7 MPa")
-    tank_pressure: float = _p(
-        "Pa", "return (tank) pressure P_R (absolute)", "assumed: vented reservoir, 0.1 MPa"
+    supply_pressure: float = positive(
+        "Pa",
+        "supply pressure P_S (absolute)",
+        "thesis 1.1.2: 20.7 MPa",
     )
-    bulk_modulus: float = _p("Pa", "effective bulk modulus beta", "thesis table 3.2 (MIL-H-87257)")
-    fluid_density: float = _p("kg/m³", "fluid density rho", "assumed: MIL-H-87257 class fluid")
-    pump_flow: float = _p(
-        "m³/s", "pump flow capacity of the whole rig (3 FCAs)", "thesis table 3.5: 59.2 L/min"
+    tank_pressure: float = positive(
+        "Pa",
+        "return (tank) pressure P_R (absolute)",
+        "assumed: vented reservoir, 0.1 MPa",
     )
-    fca_count: float = _p("-", "FCAs sharing the pump", "thesis 1.1.3: three FCAs at 120°")
+    bulk_modulus: float = positive(
+        "Pa",
+        "effective bulk modulus beta",
+        "thesis table 3.2 (MIL-H-87257)",
+    )
+    fluid_density: float = positive(
+        "kg/m³",
+        "fluid density rho",
+        "assumed: MIL-H-87257 class fluid",
+    )
+    pump_flow: float = positive(
+        "m³/s",
+        "pump flow capacity of the whole rig (3 FCAs)",
+        "thesis table 3.5: 59.2 L/min",
+    )
+    fca_count: float = positive(
+        "-",
+        "FCAs sharing the pump",
+        "thesis 1.1.3: three FCAs at 120°",
+    )
 
     # --- main control valve -----------------------------------------------------------------
-    discharge_coefficient: float = _p(
-        "-", "orifice discharge coefficient C_d", "assumed: sharp-edged spool orifice"
+    discharge_coefficient: float = positive(
+        "-",
+        "orifice discharge coefficient C_d",
+        "assumed: sharp-edged spool orifice",
     )
-    valve_area_gradient: float = _p(
-        "m", "orifice area per spool displacement (slot width w)", "assumed: 5 mm slot"
+    valve_area_gradient: float = positive(
+        "m",
+        "orifice area per spool displacement (slot width w)",
+        "assumed: 5 mm slot",
     )
-    valve_null_opening: float = _p(
+    valve_null_opening: float = nonnegative(
         "m",
         "equivalent null-leakage opening x_0 of each of the four metering edges",
         "assumed: 1 µm, about 0.06 L/min null leakage (thesis 2.5.2.1: slight underlap)",
-        nonneg=True,
     )
-    valve_max_opening: float = _p(
-        "m", "maximum spool opening |x_v|", "assumed: 1 mm (thesis 2.2.1 linearises at 1e-3 m)"
+    valve_max_opening: float = positive(
+        "m",
+        "maximum spool opening |x_v|",
+        "assumed: 1 mm (thesis 2.2.1 linearises at 1e-3 m)",
     )
 
     # --- cylinder ---------------------------------------------------------------------------
-    piston_area: float = _p("m²", "effective piston area A_P (balanced)", "thesis 2.4.1")
-    chamber_volume: float = _p(
-        "m³", "volume of each chamber at mid stroke incl. lines", "thesis 2.4.1: A_P x 0.1 m"
+    piston_area: float = positive(
+        "m²",
+        "effective piston area A_P (balanced)",
+        "thesis 2.4.1",
     )
-    internal_leakage: float = _p(
+    chamber_volume: float = positive(
+        "m³",
+        "volume of each chamber at mid stroke incl. lines",
+        "thesis 2.4.1: A_P x 0.1 m",
+    )
+    internal_leakage: float = nonnegative(
         "m³/(s·Pa)",
         "cross-piston leakage coefficient C_ip = 1/R",
         "thesis 2.4.2, eq. 2.133 corrected: R = 1.88e13 Pa·s/m³",
-        nonneg=True,
     )
-    piston_half_stroke: float = _p(
-        "m", "piston travel from mid stroke to an end stop", "assumed: ±40 mm (ELA stroke 80 mm)"
+    piston_half_stroke: float = positive(
+        "m",
+        "piston travel from mid stroke to an end stop",
+        "assumed: ±40 mm (ELA stroke 80 mm)",
     )
-    piston_viscous_friction: float = _p(
+    piston_viscous_friction: float = nonnegative(
         "N·s/m",
         "viscous friction B_P of the piston seals (2-/3-mass)",
         "derived: damping ratio 0.1 of the piston's own hydraulic mode (as B_1)",
-        nonneg=True,
     )
-    piston_coulomb_friction: float = _p(
+    piston_coulomb_friction: float = nonnegative(
         "N",
         "Coulomb friction of the piston seals (nonlinear model only)",
         "thesis 5.2: the thesis model has none; set it to study seal friction",
-        nonneg=True,
     )
 
     # --- mechanical feedback ----------------------------------------------------------------
-    lever_a: float = _p("-", "feedback-lever arm a (cylinder side)", "thesis 3.1.4: b/a = 1.5")
-    lever_b: float = _p("-", "feedback-lever arm b (pilot side)", "thesis 3.1.4: b/a = 1.5")
-    layshaft_ratio: float = _p(
+    lever_a: float = positive(
+        "-",
+        "feedback-lever arm a (cylinder side)",
+        "thesis 3.1.4: b/a = 1.5",
+    )
+    lever_b: float = positive(
+        "-",
+        "feedback-lever arm b (pilot side)",
+        "thesis 3.1.4: b/a = 1.5",
+    )
+    layshaft_ratio: float = positive(
         "-",
         "layshaft reduction K_ls",
         "derived: K_v = 2π·0.217 Hz / tan(1.96°), the LOW_F bench phase lag (thesis 3.1.4.2.1)",
     )
 
     # --- masses, springs, dampers -----------------------------------------------------------
-    one_mass_total_mass: float = _p(
-        "kg", "moving mass M_1 of the 1-mass model", "derived: 91 Hz mode, thesis 2.2.3"
+    one_mass_total_mass: float = positive(
+        "kg",
+        "moving mass M_1 of the 1-mass model",
+        "derived: 91 Hz mode, thesis 2.2.3",
     )
-    one_mass_load_stiffness: float = _p(
+    one_mass_load_stiffness: float = nonnegative(
         "N/m",
         "load spring K_1 of the 1-mass model",
         "assumed 0: the bench load actuator is force controlled (thesis 3.1.1)",
-        nonneg=True,
     )
-    one_mass_load_damping: float = _p(
+    one_mass_load_damping: float = nonnegative(
         "N·s/m",
         "load damper B_1 to ground of the 1-mass model (thesis 2.2.2)",
         "derived: hydraulic-mode damping ratio 0.1 assumed (Merritt: 0.1-0.2 measured)",
-        nonneg=True,
     )
-    piston_mass: float = _p("kg", "piston-rod mass M_P", "assumed: M_P + M_R = M_1")
-    rotor_mass: float = _p("kg", "rotor equivalent mass M_R (2-mass)", "assumed: M_P + M_R = M_1")
-    rotor_stiffness: float = _p(
-        "N/m", "rotor equivalent stiffness K_R", "derived: 2.4 Hz rotor mode, thesis 4.4.2"
+    piston_mass: float = positive(
+        "kg",
+        "piston-rod mass M_P",
+        "assumed: M_P + M_R = M_1",
     )
-    rotor_damping: float = _p(
-        "N·s/m", "rotor equivalent damping B_R", "derived: damping ratio 0.15 assumed", nonneg=True
+    rotor_mass: float = positive(
+        "kg",
+        "rotor equivalent mass M_R (2-mass)",
+        "assumed: M_P + M_R = M_1",
     )
-    swashplate_mass: float = _p("kg", "swashplate equivalent mass M_S (3-mass)", "assumed")
-    swashplate_stiffness: float = _p(
-        "N/m", "piston-swashplate stiffness K_S", "derived: 40 Hz swashplate mode (assumed)"
+    rotor_stiffness: float = positive(
+        "N/m",
+        "rotor equivalent stiffness K_R",
+        "derived: 2.4 Hz rotor mode, thesis 4.4.2",
     )
-    swashplate_damping: float = _p(
-        "N·s/m", "piston-swashplate damping B_S", "derived: damping ratio 0.05", nonneg=True
+    rotor_damping: float = nonnegative(
+        "N·s/m",
+        "rotor equivalent damping B_R",
+        "derived: damping ratio 0.15 assumed",
     )
-    blade_mass: float = _p("kg", "blade equivalent mass M_B (3-mass)", "assumed: M_S + M_B = M_R")
-    blade_stiffness: float = _p(
-        "N/m", "swashplate-blade stiffness K_B", "derived: 2.4 Hz blade mode, thesis 4.4.2"
+    swashplate_mass: float = positive(
+        "kg",
+        "swashplate equivalent mass M_S (3-mass)",
+        "assumed",
     )
-    blade_damping: float = _p(
-        "N·s/m", "swashplate-blade damping B_B", "derived: damping ratio 0.15", nonneg=True
+    swashplate_stiffness: float = positive(
+        "N/m",
+        "piston-swashplate stiffness K_S",
+        "derived: 40 Hz swashplate mode (assumed)",
     )
-    end_stop_stiffness: float = _p(
-        "N/m", "stiffness of the cylinder end stops (nonlinear model)", "assumed: steel stop"
+    swashplate_damping: float = nonnegative(
+        "N·s/m",
+        "piston-swashplate damping B_S",
+        "derived: damping ratio 0.05",
+    )
+    blade_mass: float = positive(
+        "kg",
+        "blade equivalent mass M_B (3-mass)",
+        "assumed: M_S + M_B = M_R",
+    )
+    blade_stiffness: float = positive(
+        "N/m",
+        "swashplate-blade stiffness K_B",
+        "derived: 2.4 Hz blade mode, thesis 4.4.2",
+    )
+    blade_damping: float = nonnegative(
+        "N·s/m",
+        "swashplate-blade damping B_B",
+        "derived: damping ratio 0.15",
+    )
+    end_stop_stiffness: float = positive(
+        "N/m",
+        "stiffness of the cylinder end stops (nonlinear model)",
+        "assumed: steel stop",
     )
 
-    def __post_init__(self) -> None:
-        for info in parameter_info():
-            value = getattr(self, info.name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise BadInput(f"parameter {info.name}: must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise BadInput(f"parameter {info.name}: must be finite, got {value!r}")
-            if info.positive and value <= 0:
-                raise BadInput(f"parameter {info.name}: must be > 0 {info.unit}, got {value!r}")
-            if info.nonneg and value < 0:
-                raise BadInput(f"parameter {info.name}: must be >= 0 {info.unit}, got {value!r}")
-        if self.supply_pressure <= self.tank_pressure:
-            raise BadInput(
-                f"parameter supply_pressure: must exceed tank_pressure ({self.tank_pressure} Pa), "
-                f"got {self.supply_pressure}"
-            )
+    EXCEEDS = (("supply_pressure", "tank_pressure"),)
+    """The valves meter flow by the drop from P_S to P_R (Merritt 5.3), so P_S must exceed P_R."""
 
     def __iter__(self) -> Iterator[tuple[str, float]]:
         return iter(self.as_dict().items())
@@ -276,17 +378,7 @@ class PlantParameters(ParameterSet):
 
 def parameter_info() -> tuple[ParameterInfo, ...]:
     """The datasheet lines of :class:`PlantParameters`, in field order."""
-    return tuple(
-        ParameterInfo(
-            name=f.name,
-            unit=f.metadata["unit"],
-            meaning=f.metadata["meaning"],
-            source=f.metadata["source"],
-            positive=f.metadata["positive"],
-            nonneg=f.metadata["nonneg"],
-        )
-        for f in dataclasses.fields(PlantParameters)
-    )
+    return PlantParameters.info()
 
 
 # Figures the default set is derived from (thesis numbers, cited at their use).
@@ -375,9 +467,7 @@ def thesis(**overrides: float) -> PlantParameters:
         "blade_damping": _damper_for(blade_mass, blade_stiffness, ROTOR_DAMPING_RATIO),
         "end_stop_stiffness": 1e8,
     }
-    PlantParameters.check_names(overrides)
-    values.update({k: float(v) for k, v in overrides.items()})
-    return PlantParameters(**values)
+    return PlantParameters.from_values(values, overrides)
 
 
 def parse_assignments(items: Mapping[str, str] | list[str]) -> dict[str, float]:

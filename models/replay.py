@@ -25,7 +25,7 @@ from .kinematics import BENCH_STEP_TESTS, DEFAULT_GEOMETRY, swashplate_attitude
 from .parameters import PlantParameters
 from .plants import PlantKind, nonlinear_model
 from .rig import FCA_NAMES, RigParameters, build_rig
-from .runs import Run, Waveform, run, start_state
+from .runs import MAX_ORDER, Run, Waveform, run, start_state
 from .system import SymbolicSystem
 from .units import M3_PER_S_TO_L_PER_MIN
 
@@ -74,7 +74,8 @@ class Rig:
     """One rig: three nonlinear FCAs of ``kind`` (or any FCA system) on the table-3.5 pump.
 
     ``fca`` overrides the FCA model (a controlled FCA from the design layer); ``extra`` are the
-    values of its parameters beyond the plant datasheet (controller values).
+    values of its parameters beyond the plant datasheet (controller values); ``max_order`` caps
+    the integrator's BDF order (:func:`~swashlab.models.runs.bdf_max_order`).
     """
 
     params: PlantParameters
@@ -83,6 +84,7 @@ class Rig:
     fca: SymbolicSystem | None = None
     extra: tuple[float, ...] = ()
     fca_names: tuple[str, ...] = FCA_NAMES
+    max_order: int = MAX_ORDER
 
     def __post_init__(self) -> None:
         fca = self.fca if self.fca is not None else nonlinear_model(self.kind)
@@ -109,7 +111,14 @@ class Rig:
         reason = self.check()
         if reason:
             return Run(self.system.name, False, reason)
-        return run(self.system, self.vector, duration_s, waveforms, guess=self.guess)
+        return run(
+            self.system,
+            self.vector,
+            duration_s,
+            waveforms,
+            guess=self.guess,
+            max_order=self.max_order,
+        )
 
     def loads(self, frequency_hz: float, names=FCA_NAMES) -> dict[str, Waveform]:
         """Every FCA's load actuator: 5 kN static ± 1 kN dynamic at ``frequency_hz``."""

@@ -24,15 +24,13 @@ a chamber reaches the floor. Valve opening limit and end stops are those of the 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import casadi as ca
 
 from .errors import BadInput
-from .parameters import ParameterSet
+from .parameters import ParameterInfo, ParameterSet, positive
 from .system import Signal, SymbolicSystem
 from .units import PRESSURE_SCALE
 
@@ -49,10 +47,6 @@ FCA_NAMES = ("F", "L", "R")
 CAVITATION_BAND = 1e4  # Pa: width of the smooth floor on the chamber pressure rates
 
 
-def _p(unit: str, meaning: str, source: str) -> Any:
-    return field(metadata={"unit": unit, "meaning": meaning, "source": source})
-
-
 @dataclass(frozen=True)
 class RigParameters(ParameterSet):
     """Parameters of the rig around the FCAs (SI units), read like a datasheet.
@@ -62,38 +56,29 @@ class RigParameters(ParameterSet):
     """
 
     UNKNOWN = "unknown rig parameter name"
+    EXCEEDS = (("pump_zero_flow_pressure", "pump_full_flow_pressure"),)
+    """The compensator's regulation line falls from zero to full flow (thesis table 3.5)."""
 
-    pump_zero_flow_pressure: float = _p(
-        "Pa", "pump outlet pressure at zero flow (regulator set point)", "thesis table 3.5"
+    pump_zero_flow_pressure: float = positive(
+        "Pa",
+        "pump outlet pressure at zero flow (regulator set point)",
+        "thesis table 3.5",
     )
-    pump_full_flow_pressure: float = _p(
-        "Pa", "pump outlet pressure at full flow (end of the regulation line)", "thesis table 3.5"
+    pump_full_flow_pressure: float = positive(
+        "Pa",
+        "pump outlet pressure at full flow (end of the regulation line)",
+        "thesis table 3.5",
     )
-    supply_volume: float = _p(
+    supply_volume: float = positive(
         "m³",
         "oil volume of the pressure line between pump and FCAs (hoses, filter, manifold)",
         "assumed: 0.5 L; the thesis names no accumulator (3.1.2, table 3.1)",
     )
-    cavitation_pressure: float = _p(
+    cavitation_pressure: float = positive(
         "Pa",
         "absolute chamber pressure floor (vapour and air release)",
         "assumed: 10 kPa absolute, typical for mineral hydraulic oil",
     )
-
-    def __post_init__(self) -> None:
-        for info in rig_parameter_info():
-            value = getattr(self, info["name"])
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise BadInput(f"parameter {info['name']}: must be a number, got {value!r}")
-            if not math.isfinite(value) or value <= 0:
-                raise BadInput(
-                    f"parameter {info['name']}: must be > 0 {info['unit']}, got {value!r}"
-                )
-        if self.pump_zero_flow_pressure <= self.pump_full_flow_pressure:
-            raise BadInput(
-                "parameter pump_zero_flow_pressure: must exceed pump_full_flow_pressure "
-                f"({self.pump_full_flow_pressure} Pa), got {self.pump_zero_flow_pressure}"
-            )
 
     @classmethod
     def thesis(cls, **overrides: float) -> RigParameters:
@@ -104,9 +89,7 @@ class RigParameters(ParameterSet):
             "supply_volume": 0.5e-3,
             "cavitation_pressure": 1e4,
         }
-        cls.check_names(overrides)
-        values.update({k: float(v) for k, v in overrides.items()})
-        return cls(**values)
+        return cls.from_values(values, overrides)
 
     def pump_flow_at(self, supply_pressure: float, pump_flow: float) -> float:
         """Pump delivery [m³/s] at ``supply_pressure`` on the regulation line (numeric)."""
@@ -114,12 +97,9 @@ class RigParameters(ParameterSet):
         return pump_flow * min((self.pump_zero_flow_pressure - supply_pressure) / span, 1.0)
 
 
-def rig_parameter_info() -> tuple[dict[str, str], ...]:
-    """Datasheet lines (name, unit, meaning, source) of :class:`RigParameters`."""
-    return tuple(
-        {"name": f.name, **{k: f.metadata[k] for k in ("unit", "meaning", "source")}}
-        for f in dataclasses.fields(RigParameters)
-    )
+def rig_parameter_info() -> tuple[ParameterInfo, ...]:
+    """The datasheet lines of :class:`RigParameters`, in field order."""
+    return RigParameters.info()
 
 
 def _pump_flow(supply_pressure, q_max, rig: dict[str, ca.SX]):

@@ -13,6 +13,7 @@ reason; callers report it like any other result.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cache
@@ -25,9 +26,11 @@ from .system import SymbolicSystem
 
 __all__ = [
     "DEFAULT_SAMPLES",
+    "MAX_ORDER",
     "TOLERANCES",
     "Run",
     "Waveform",
+    "bdf_max_order",
     "equilibrium",
     "evaluate_into",
     "output_map",
@@ -42,6 +45,32 @@ TOLERANCES = {"abstol": 1e-6, "reltol": 1e-4}
 against abstol 1e-8/reltol 1e-6 (models.simulation's): the replayed bench sine tests move by at
 most 0.003 dB and 0.007°, the 0.1 mm small-signal runs by 0.006 dB and 0.04°."""
 MAX_ORDER = 2
+"""BDF order limit of a run unless its caller knows better (:func:`bdf_max_order`)."""
+BDF_STABILITY_DEG = {3: 86.03, 4: 73.35, 5: 51.83}
+"""A(α) of BDF orders 3-5 (Hairer & Wanner II, V.2; rounded down): stable for every step on
+the modes within α of the negative real axis; orders 1 and 2 are A-stable."""
+ORDER_MARGIN_DEG = 0.5
+"""Margin [deg] between a mode and the wedge: the nonlinear run moves the linear modes (the
+design's load equilibrium turns its 258 rad/s mode by 0.3°)."""
+
+
+def bdf_max_order(eigenvalues: np.ndarray) -> int:
+    """Highest BDF order (2..5) whose A(α) wedge holds every stable mode with the margin.
+
+    A lightly damped mode outside the wedge caps the step of that order (the order is then
+    slower, not less accurate: the error test still holds). Measured at the tolerances of
+    :data:`TOLERANCES`: the bench FCAs' 246/568 rad/s modes sit at 85.7-86.1° and the 30 s
+    LOW_F run takes 1.8x the time at order 3; the main study's best design (modes within 84.9°,
+    its pressure feedback damps them) takes 26-51 % less time on its saturated runs at order 3.
+    """
+    lam = np.asarray(eigenvalues, complex)
+    lam = lam[lam.real < 0]
+    widest = float(np.degrees(np.arctan2(np.abs(lam.imag), -lam.real)).max()) if lam.size else 0
+    order = 2
+    for k, alpha in BDF_STABILITY_DEG.items():
+        if widest + ORDER_MARGIN_DEG <= alpha:
+            order = k
+    return order
 
 
 @dataclass(frozen=True)
@@ -105,7 +134,7 @@ class Run:
 
 
 @cache
-def _integrator(system: SymbolicSystem, samples: int) -> ca.Function:
+def _integrator(system: SymbolicSystem, samples: int, max_order: int = MAX_ORDER) -> ca.Function:
     n_u = len(system.inputs)
     tau = ca.SX.sym("tau")
     duration = ca.SX.sym("T")
@@ -121,10 +150,10 @@ def _integrator(system: SymbolicSystem, samples: int) -> ca.Function:
         "ode": duration * f(x, u_t, p),
     }
     grid = list(np.linspace(0.0, 1.0, samples + 1)[1:])
-    # BDF order <= 2 as models.simulation; at these tolerances the 30 s LOW_F run of the
-    # 3-mass FCA takes 4.8x fewer right-hand-side evaluations than models.simulation's
-    # (orders above 2 take more steps here: the lightly damped hydraulic modes limit them).
-    opts = {**TOLERANCES, "max_num_steps": 2_000_000, "max_order": MAX_ORDER}
+    # BDF order <= 2 by default, as models.simulation; at these tolerances the 30 s LOW_F run
+    # of the 3-mass FCA takes 4.8x fewer right-hand-side evaluations than models.simulation's
+    # (orders above 2 take more steps there: see bdf_max_order).
+    opts = {**TOLERANCES, "max_num_steps": 2_000_000, "max_order": max_order}
     return ca.integrator(f"run_{system.name}", "cvodes", dae, 0.0, grid, opts)
 
 
@@ -194,7 +223,30 @@ def equilibrium(
 
     Newton from ``guess``; when that fails (a large static load on a soft rotor spring moves the
     rotor far from rest), Newton along the inputs scaled by 1/8, 2/8, ..., 1 (continuation).
+    The same question asked again (the sine tests of one rig all start at rest) is answered
+    from the last few answers, a copy of the same numbers.
     """
+    key = (
+        system,
+        *(np.ascontiguousarray(v, float).tobytes() for v in (p, u, guess)),
+    )
+    with _EQUILIBRIA_LOCK:
+        known = _EQUILIBRIA.get(key)
+    if known is None:
+        known = _solve_equilibrium(system, p, u, guess)
+        with _EQUILIBRIA_LOCK:
+            while len(_EQUILIBRIA) >= 64:
+                _EQUILIBRIA.pop(next(iter(_EQUILIBRIA)))
+            _EQUILIBRIA[key] = known
+    x, reason = known
+    return (None if x is None else x.copy()), reason
+
+
+_EQUILIBRIA: dict[tuple, tuple[np.ndarray | None, str]] = {}
+_EQUILIBRIA_LOCK = threading.Lock()
+
+
+def _solve_equilibrium(system: SymbolicSystem, p, u, guess) -> tuple[np.ndarray | None, str]:
     u = np.asarray(u, float)
     x, residual = _newton(system, p, u, guess)
     if not (math.isfinite(residual) and residual <= 1e-6):
@@ -216,17 +268,21 @@ def run(
     *,
     guess: np.ndarray,
     samples: int = DEFAULT_SAMPLES,
+    max_order: int = MAX_ORDER,
 ) -> Run:
     """Integrate ``system`` for ``duration_s`` from the equilibrium at u(0).
 
     ``p`` is the full parameter vector (``system.parameter_names``); inputs not named in
-    ``waveforms`` are zero; ``guess`` seeds the equilibrium search (see :func:`start_state`).
+    ``waveforms`` are zero; ``guess`` seeds the equilibrium search (see :func:`start_state`);
+    ``max_order`` caps the BDF order (:func:`bdf_max_order`).
     """
     unknown = sorted(set(waveforms) - set(system.input_names))
     if unknown:
         raise BadInput(f"input {unknown[0]}: unknown; expected one of {system.input_names}")
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise BadInput(f"duration: must be > 0 s, got {duration_s!r}")
+    if max_order not in (1, 2, 3, 4, 5):
+        raise BadInput(f"max_order: must be 1..5, got {max_order!r}")
     rows = np.array(
         [waveforms.get(name, Waveform()).row() for name in system.input_names], float
     ).T  # (6, n_u)
@@ -238,7 +294,7 @@ def run(
     states_t[0] = x0
     try:
         evaluate_into(
-            _integrator(system, samples),
+            _integrator(system, samples, max_order),
             {0: x0, 2: np.r_[np.asarray(p, float), rows.T.ravel(), duration_s]},
             states_t[1:],
         )

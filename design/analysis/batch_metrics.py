@@ -615,6 +615,17 @@ def _certify_all(
     peak_parts, upper_parts = [pk], [pk_upper]
     iv = flat(~ok)[0]
     failed = np.zeros(K, dtype=bool)
+    fields = (iv.a, iv.b, iv.Fa, iv.F1a, iv.F2a, iv.Fb, iv.F1b, iv.F2b)
+    per_row = (model.mu, model.c, model.absc, model.d2, L2, zero_dc, x_peak_max)
+    compiled = kernels.bisect_fm(
+        iv.s, fields, per_row, p_lo, failed, _SLACK, _TINY_REL, _MAX_ROUNDS
+    )
+    if compiled is not None:  # every round in one C call: the same brackets, in order
+        cross_iv, peak_iv, peak_upper, p_lo, failed = compiled
+        cross_parts.append(_Intervals(*cross_iv))
+        peak_parts.append(_Intervals(*peak_iv))
+        upper_parts.append(peak_upper)
+        iv = iv.select(slice(0, 0))
     for _round in range(_MAX_ROUNDS):
         if iv.s.size == 0:
             break

@@ -1,10 +1,12 @@
 """The evaluator contract: what every evaluator of many designs promises, and the exact one.
 
 :class:`Evaluator` is implemented by :class:`ExactEvaluator` (the one-at-a-time reference,
-:func:`~swashlab.design.analysis.evaluation.evaluate` row by row),
-:class:`~swashlab.design.analysis.batch.BatchEvaluator` and the sweep's fast engine
-:class:`~swashlab.design.robustness.sweep.SweepEvaluator`; ``tests/contracts`` runs one suite
-on all of them. A new back end passes that suite.
+:func:`~swashlab.design.analysis.evaluation.evaluate` row by row), the fast engine
+:class:`~swashlab.design.analysis.fast.SweepEvaluator` (compiled matrices, one
+eigen-decomposition per row; what the sweeps use) and
+:class:`~swashlab.design.analysis.batch.BatchEvaluator` (the contract's keys on that engine;
+what the optimisers, the robust worst case and the gain tables use); ``tests/contracts`` runs
+one suite on all of them. A new back end passes that suite.
 """
 
 from __future__ import annotations

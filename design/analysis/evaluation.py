@@ -36,6 +36,8 @@ __all__ = [
     "Usage",
     "evaluate",
     "evaluate_strategies",
+    "sine_usage",
+    "step_usage",
     "usage_signals",
 ]
 

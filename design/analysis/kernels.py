@@ -5,6 +5,9 @@ modes, ``F(x) = d² + Re Σ c_k/(x − μ_k)`` with two derivatives, the phase-m
 ``h(x)`` with one, and the bounds ``Σ |c_k|/dist(μ_k, [a, b])^(2j)``, on (samples × points)
 arrays. numpy loops over the ~9 modes with whole-array temporaries and is memory-bound (after
 ``eig`` these loops were most of the sweep's time); here each point keeps its sums in registers.
+The bisection rounds of both certified searches run in one call each (:func:`bisect_fm`,
+:func:`bisect_h`: the rounds' midpoints, evaluations and certificates in C, the numpy rounds'
+brackets in their order), with one interval per row certified in tiles across the rows.
 
 Each kernel performs exactly the numpy operations, in the same order, in IEEE double precision
 (built with ``-ffp-contract=off``: no fused multiply-add; only + − × ÷ and √, all correctly
@@ -17,7 +20,7 @@ from __future__ import annotations
 
 import ctypes
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 import numpy as np
@@ -29,6 +32,8 @@ from swashlab.design.analysis.arrays import FloatArray as _F
 __all__ = [
     "MAX_TERMS",
     "available",
+    "bisect_fm",
+    "bisect_h",
     "certify_fm",
     "certify_h",
     "enabled",
@@ -44,23 +49,39 @@ __all__ = [
 
 _CODE = r"""
 #include <math.h>
+#include <stdlib.h>
 typedef long long ll;
 
 #define TILE 64
 
+
 /* np.maximum: nan-propagating (branch-free, so that loops over points vectorise) */
 static inline double vmax(double x, double y) { return (x >= y || x != x) ? x : y; }
+
+/* The loop of the point evaluations: per row i (model r = rows[i]: modes mi, weights ci),
+   its M points xi, then BODY (a macro: each kernel compiles to its own loop). */
+#define EACH_ROW_OF_POINTS(...)                                                              \
+  for (ll i = 0; i < K; ++i) {                                                               \
+    const ll r = rows ? rows[i] : i;                                                         \
+    const double* mi = mu + 2 * r * m;                                                       \
+    const double* ci = c + 2 * r * m;                                                        \
+    const double* restrict xi = x + i * M;                                                   \
+    __VA_ARGS__                                                                              \
+  }
+
+/* the shared start of a mode's term at a point x: u = x − Re μ, 1/|x − μ|², α u */
+#define POINT_TERM(x)                                                                        \
+  const double u = (x) - mur;                                                                \
+  const double u2 = u * u;                                                                   \
+  const double inv = 1.0 / (u2 + q2);                                                        \
+  const double au = al * u;
 
 /* batch_metrics._eval_points: F, F', F'' at x (K, M); mu, c (K, m) complex interleaved.
    Loop order: per row, modes outside, points inside (each point's sums keep numpy's order). */
 int sw_eval_points(ll K, ll M, ll m, const ll* rows, const double* x, const double* mu,
                    const double* c, const double* d2, double* restrict F, double* restrict F1,
                    double* restrict F2) {
-  for (ll i = 0; i < K; ++i) {
-    const ll r = rows ? rows[i] : i;
-    const double* mi = mu + 2 * r * m;
-    const double* ci = c + 2 * r * m;
-    const double* restrict xi = x + i * M;
+  EACH_ROW_OF_POINTS(
     double* restrict f = F + i * M;
     double* restrict f1 = F1 + i * M;
     double* restrict f2 = F2 + i * M;
@@ -72,17 +93,14 @@ int sw_eval_points(ll K, ll M, ll m, const ll* rows, const double* x, const doub
       const double bq = ci[2 * k + 1] * mui;
       const double alq2 = al * q2;
       for (ll j = 0; j < M; ++j) {
-        const double u = xi[j] - mur;
-        const double u2 = u * u;
-        const double inv = 1.0 / (u2 + q2);
-        const double au = al * u;
+        POINT_TERM(xi[j])
         f[j] += (au - bq) * inv;
         const double inv2 = inv * inv;
         f1[j] -= (u * (au - 2.0 * bq) - alq2) * inv2;
         f2[j] += ((2.0 * inv2) * inv) * (u2 * (au - 3.0 * bq) - q2 * (3.0 * au - bq));
       }
     }
-  }
+  )
   return 0;
 }
 
@@ -216,101 +234,171 @@ static void sums_tile(ll m, const double* mi, const double* ai, double sum_absc,
   }
 }
 
-/* batch_metrics._certify, fused with its interval_sums(highest=6, exact_tail=True) */
-int sw_certify_fm(ll K, ll M, ll m, const ll* rows, const double* a, const double* b,
-                  const double* Fa, const double* F1a, const double* F2a, const double* Fb,
-                  const double* F1b,
-                  const double* F2b, const double* mu, const double* absc, const double* d2,
-                  const double* L2, const unsigned char* zero_dc, const double* xpm,
-                  double slack, double tiny_rel, unsigned char* cross_ok,
-                  unsigned char* peak_ok, unsigned char* is_cross, unsigned char* has_max,
-                  double* upper, double* fmax_out) {
-  if (m > 256) return 1;
-  for (ll i = 0; i < K; ++i) {
-    const ll r = rows ? rows[i] : i;
-    const double* mi = mu + 2 * r * m;
-    const double* ai = absc + r * m;
-    const double sum_absc = np_sum(ai, m);
-    double S[7][TILE];
-    for (ll j0 = 0; j0 < M; j0 += TILE) {
-    const ll nt = M - j0 < TILE ? M - j0 : TILE;
-    sums_tile(m, mi, ai, sum_absc, nt, a + i * M + j0, b + i * M + j0, 3, 1, S);
-    for (ll jj = 0; jj < nt; ++jj) {
-      const ll o = i * M + j0 + jj;
-      const double av = a[o], bv = b[o];
-      const int finite = isfinite(bv);
-      const double h2 = finite ? 0.25 * ((bv - av) * (bv - av)) : 0.0;
-      const double slack0 = slack * (d2[r] + S[1][jj]);
-      const double E0 = finite ? h2 * S[3][jj] + slack0 : INFINITY;
-      const double E1 = finite ? (3.0 * h2) * S[4][jj] + slack * S[2][jj] : INFINITY;
-      const double E2 = finite ? (12.0 * h2) * S[5][jj] + slack * S[3][jj] : INFINITY;
-      const double sA = Fa[o] - L2[r], sB = Fb[o] - L2[r];
-      const int nocross = ((sA * sB > 0.0) && (vmin(fabs(sA), fabs(sB)) > E0)) ||
-                          (fabs(L2[r] - d2[r]) > S[1][jj] + slack0);
-      const int mono = (F1a[o] * F1b[o] > 0.0) && (vmin(fabs(F1a[o]), fabs(F1b[o])) > E1);
-      const int single = (F2a[o] * F2b[o] > 0.0) && (vmin(fabs(F2a[o]), fabs(F2b[o])) > E2);
-      const double fm = vmax(Fa[o], Fb[o]);
-      const double up = vmin(fm + E0, d2[r] + S[1][jj] + slack0);
-      const int tiny = (fabs(Fb[o] - Fa[o]) + 2.0 * E0) <= tiny_rel * fabs(fm);
-      const int above = av >= xpm[r];
-      const int zd = zero_dc[r] != 0;
-      peak_ok[o] = mono || single || tiny || above;
-      cross_ok[o] = nocross || mono || zd;
-      is_cross[o] = (sA * sB <= 0.0) && (sA != sB) && !zd;
-      has_max[o] = (F1a[o] > 0.0) && (F1b[o] <= 0.0) && !above && !tiny;
-      upper[o] = up;
-      fmax_out[o] = fm;
-    }
+/* sums_tile for a tile of single intervals [a_j, b_j], each of its own row rows[i0 + j]: the
+   same operations per interval, with the intervals inside the loop over the modes (independent
+   sums side by side instead of one dependent chain per interval) */
+static void sums_gather(ll m, const ll* rows, ll i0, ll n, const double* mu, const double* absc,
+                        const double* av, const double* bv, int nsum, int exact_tail,
+                        double S[7][TILE]) {
+  ll rr[TILE];
+  for (ll j = 0; j < n; ++j) {
+    rr[j] = rows ? rows[i0 + j] : i0 + j;
+    S[2][j] = 0.0; S[4][j] = 0.0; S[6][j] = 0.0;
+  }
+  for (ll k = 0; k < m; ++k) {
+    for (ll j = 0; j < n; ++j) {
+      const double* mi = mu + 2 * rr[j] * m;
+      const double p = mi[2 * k], q = mi[2 * k + 1], w = absc[rr[j] * m + k];
+      const double q2 = q * q;
+      double dx = vmax(vmax(av[j] - p, p - bv[j]), 0.0);
+      dx = dx * dx;
+      dx = dx + q2;
+      const double inv = 1.0 / dx;
+      double t = w * inv;
+      S[2][j] += t;
+      t *= inv;
+      S[4][j] += t;
+      if (nsum > 2) {
+        t *= inv;
+        S[6][j] += t;
+      }
     }
   }
+  for (ll j = 0; j < n; ++j) {
+    const double* ai = absc + rr[j] * m;
+    S[1][j] = sqrt(np_sum(ai, m) * S[2][j]);
+    S[3][j] = sqrt(S[2][j] * S[4][j]);
+    if (nsum > 2) S[5][j] = sqrt(S[4][j] * S[6][j]);
+    if (exact_tail && isinf(bv[j])) {  /* a tail [a, ∞): S_1 exactly, as sums_tile */
+      double T[7][TILE];
+      sums_tile(m, mu + 2 * rr[j] * m, ai, 0.0, 1, av + j, bv + j, 2, 1, T);
+      S[1][j] = T[1][0];
+    }
+  }
+}
+
+/* The loops of both certificates, per row i (model r = rows[i]) with ROW once per row:
+   EACH_INTERVAL tiles each row's M intervals (the sums S of sums_tile(nsum, exact_tail)),
+   EACH_SINGLE takes one interval per row (M = 1, the bisection rounds) and tiles across the
+   rows (sums_gather); then BODY per interval o (end points av, bv; `finite`: bv < inf).
+   Macros, so that each certificate compiles to its own loops, as if written out. */
+#define EACH_INTERVAL(nsum, exact_tail, ROW, ...)                                            \
+  for (ll i = 0; i < K; ++i) {                                                               \
+    const ll r = rows ? rows[i] : i;                                                         \
+    const double* mi = mu + 2 * r * m;                                                       \
+    const double* ai = absc + r * m;                                                         \
+    const double sum_absc = np_sum(ai, m);                                                   \
+    ROW                                                                                      \
+    double S[7][TILE];                                                                       \
+    for (ll j0 = 0; j0 < M; j0 += TILE) {                                                    \
+      const ll nt = M - j0 < TILE ? M - j0 : TILE;                                           \
+      sums_tile(m, mi, ai, sum_absc, nt, a + i * M + j0, b + i * M + j0, nsum, exact_tail, S); \
+      for (ll jj = 0; jj < nt; ++jj) {                                                       \
+        const ll o = i * M + j0 + jj;                                                        \
+        const double av = a[o], bv = b[o];                                                   \
+        const int finite = isfinite(bv);                                                     \
+        __VA_ARGS__                                                                          \
+      }                                                                                      \
+    }                                                                                        \
+  }
+
+#define EACH_SINGLE(nsum, exact_tail, ROW, ...)                                              \
+  for (ll i0 = 0; i0 < K; i0 += TILE) {                                                      \
+    const ll nt = K - i0 < TILE ? K - i0 : TILE;                                             \
+    double S[7][TILE];                                                                       \
+    sums_gather(m, rows, i0, nt, mu, absc, a + i0, b + i0, nsum, exact_tail, S);             \
+    for (ll jj = 0; jj < nt; ++jj) {                                                         \
+      const ll o = i0 + jj;                                                                  \
+      const ll r = rows ? rows[o] : o;                                                       \
+      ROW                                                                                    \
+      const double av = a[o], bv = b[o];                                                     \
+      const int finite = isfinite(bv);                                                       \
+      __VA_ARGS__                                                                            \
+    }                                                                                        \
+  }
+
+#define CERTIFY_FM_ARGS                                                                      \
+  ll K, ll M, ll m, const ll *rows, const double *a, const double *b, const double *Fa,      \
+      const double *F1a, const double *F2a, const double *Fb, const double *F1b,             \
+      const double *F2b, const double *mu, const double *absc, const double *d2,             \
+      const double *L2, const unsigned char *zero_dc, const double *xpm, double slack,       \
+      double tiny_rel, unsigned char *cross_ok, unsigned char *peak_ok,                      \
+      unsigned char *is_cross, unsigned char *has_max, double *upper, double *fmax_out
+
+#define CERTIFY_FM_BODY                                                                      \
+  const double h2 = finite ? 0.25 * ((bv - av) * (bv - av)) : 0.0;                           \
+  const double slack0 = slack * (d2[r] + S[1][jj]);                                          \
+  const double E0 = finite ? h2 * S[3][jj] + slack0 : INFINITY;                              \
+  const double E1 = finite ? (3.0 * h2) * S[4][jj] + slack * S[2][jj] : INFINITY;            \
+  const double E2 = finite ? (12.0 * h2) * S[5][jj] + slack * S[3][jj] : INFINITY;           \
+  const double sA = Fa[o] - L2[r], sB = Fb[o] - L2[r];                                       \
+  const int nocross = ((sA * sB > 0.0) && (vmin(fabs(sA), fabs(sB)) > E0)) ||                \
+                      (fabs(L2[r] - d2[r]) > S[1][jj] + slack0);                             \
+  const int mono = (F1a[o] * F1b[o] > 0.0) && (vmin(fabs(F1a[o]), fabs(F1b[o])) > E1);       \
+  const int single = (F2a[o] * F2b[o] > 0.0) && (vmin(fabs(F2a[o]), fabs(F2b[o])) > E2);     \
+  const double fm = vmax(Fa[o], Fb[o]);                                                      \
+  const double up = vmin(fm + E0, d2[r] + S[1][jj] + slack0);                                \
+  const int tiny = (fabs(Fb[o] - Fa[o]) + 2.0 * E0) <= tiny_rel * fabs(fm);                  \
+  const int above = av >= xpm[r];                                                            \
+  const int zd = zero_dc[r] != 0;                                                            \
+  peak_ok[o] = mono || single || tiny || above;                                              \
+  cross_ok[o] = nocross || mono || zd;                                                       \
+  is_cross[o] = (sA * sB <= 0.0) && (sA != sB) && !zd;                                       \
+  has_max[o] = (F1a[o] > 0.0) && (F1b[o] <= 0.0) && !above && !tiny;                         \
+  upper[o] = up;                                                                             \
+  fmax_out[o] = fm;
+
+/* batch_metrics._certify, fused with its interval_sums(highest=6, exact_tail=True) */
+int sw_certify_fm(CERTIFY_FM_ARGS) {
+  if (m > 256) return 1;
+  EACH_INTERVAL(3, 1, , CERTIFY_FM_BODY)
   return 0;
 }
 
+/* sw_certify_fm for one interval per row (M = 1) */
+int sw_certify_fm1(CERTIFY_FM_ARGS) {
+  (void)M;
+  if (m > 256) return 1;
+  EACH_SINGLE(3, 1, , CERTIFY_FM_BODY)
+  return 0;
+}
+
+#define CERTIFY_H_ARGS                                                                       \
+  ll K, ll M, ll m, const ll *rows, const double *a, const double *b, const double *ha,      \
+      const double *hb, const double *da, const double *db, const double *mu,                \
+      const double *absc, const double *e, double slack, unsigned char *none_out,            \
+      unsigned char *one_out
+
+#define CERTIFY_H_BODY                                                                       \
+  const double hw = finite ? 0.5 * (bv - av) : 0.0;                                          \
+  const double slack0 = slack * (ae + S[1][jj]);                                             \
+  const double e0 = (hw * hw) * S[3][jj] + slack0;                                           \
+  const double e1 = ((3.0 * hw) * hw) * S[4][jj] + slack * S[2][jj];                         \
+  const double hA = ha[o], hB = hb[o], dA = da[o], dB = db[o];                               \
+  const int same = (hA > 0) == (hB > 0);                                                     \
+  const int none = same && (vmin(fabs(hA), fabs(hB)) > e0) && (hA != 0) && (hB != 0);        \
+  const int one = (hA * hB < 0) && ((dA > 0) == (dB > 0)) && (vmin(fabs(dA), fabs(dB)) > e1); \
+  const int tail = !finite && (ae > S[1][jj] + slack0) && ((hA > 0) == (e[r] > 0));          \
+  none_out[o] = finite ? none : tail;                                                        \
+  one_out[o] = finite ? one : 0;
+
 /* modal._certify (the gain crossovers), fused with its interval_sums(highest=4) */
-int sw_certify_h(ll K, ll M, ll m, const ll* rows, const double* a, const double* b,
-                 const double* ha, const double* hb, const double* da, const double* db,
-                 const double* mu,
-                 const double* absc, const double* e, double slack, unsigned char* none_out,
-                 unsigned char* one_out) {
-  for (ll i = 0; i < K; ++i) {
-    const ll r = rows ? rows[i] : i;
-    const double* mi = mu + 2 * r * m;
-    const double* ai = absc + r * m;
-    const double sum_absc = np_sum(ai, m);
-    const double ae = fabs(e[r]);
-    double S[7][TILE];
-    for (ll j0 = 0; j0 < M; j0 += TILE) {
-    const ll nt = M - j0 < TILE ? M - j0 : TILE;
-    sums_tile(m, mi, ai, sum_absc, nt, a + i * M + j0, b + i * M + j0, 2, 0, S);
-    for (ll jj = 0; jj < nt; ++jj) {
-      const ll o = i * M + j0 + jj;
-      const double av = a[o], bv = b[o];
-      const int finite = isfinite(bv);
-      const double hw = finite ? 0.5 * (bv - av) : 0.0;
-      const double slack0 = slack * (ae + S[1][jj]);
-      const double e0 = (hw * hw) * S[3][jj] + slack0;
-      const double e1 = ((3.0 * hw) * hw) * S[4][jj] + slack * S[2][jj];
-      const double hA = ha[o], hB = hb[o], dA = da[o], dB = db[o];
-      const int same = (hA > 0) == (hB > 0);
-      const int none = same && (vmin(fabs(hA), fabs(hB)) > e0) && (hA != 0) && (hB != 0);
-      const int one = (hA * hB < 0) && ((dA > 0) == (dB > 0)) && (vmin(fabs(dA), fabs(dB)) > e1);
-      const int tail = !finite && (ae > S[1][jj] + slack0) && ((hA > 0) == (e[r] > 0));
-      none_out[o] = finite ? none : tail;
-      one_out[o] = finite ? one : 0;
-    }
-    }
-  }
+int sw_certify_h(CERTIFY_H_ARGS) {
+  EACH_INTERVAL(2, 0, const double ae = fabs(e[r]);, CERTIFY_H_BODY)
+  return 0;
+}
+
+/* sw_certify_h for one interval per row (M = 1) */
+int sw_certify_h1(CERTIFY_H_ARGS) {
+  (void)M;
+  EACH_SINGLE(2, 0, const double ae = fabs(e[r]);, CERTIFY_H_BODY)
   return 0;
 }
 
 /* modal._h (the many-point branch): h and dh/dx at x (K, M) */
 int sw_h_points(ll K, ll M, ll m, const ll* rows, const double* x, const double* mu,
                 const double* c, const double* e, double* restrict h, double* restrict dh) {
-  for (ll i = 0; i < K; ++i) {
-    const ll r = rows ? rows[i] : i;
-    const double* mi = mu + 2 * r * m;
-    const double* ci = c + 2 * r * m;
-    const double* restrict xi = x + i * M;
+  EACH_ROW_OF_POINTS(
     double* restrict hi = h + i * M;
     double* restrict di = dh + i * M;
     for (ll j = 0; j < M; ++j) { hi[j] = e[r]; di[j] = 0.0; }
@@ -319,15 +407,12 @@ int sw_h_points(ll K, ll M, ll m, const ll* rows, const double* x, const double*
       const double al = ci[2 * k], bq = ci[2 * k + 1] * q;
       const double alqq = (al * q) * q, bq2 = 2.0 * bq, q2 = q * q;
       for (ll j = 0; j < M; ++j) {
-        const double u = xi[j] - mur;
-        const double u2 = u * u;
-        const double inv = 1.0 / (u2 + q2);
-        const double au = al * u;
+        POINT_TERM(xi[j])
         hi[j] += (au - bq) * inv;
         di[j] -= ((au * u - alqq) - bq2 * u) * (inv * inv);
       }
     }
-  }
+  )
   return 0;
 }
 
@@ -534,6 +619,203 @@ int sw_g_neg(ll K, ll m, ll n, const double* lk, const double* lam, const double
   }
   return 0;
 }
+/* --- the bisection rounds of the certified brackets, all in one call ---------------------- */
+
+/* the intervals of a bisection, struct of arrays: row s, ends a < b, values at both ends */
+typedef struct { ll* s; double* v[8]; } ivals;
+
+static int ivals_alloc(ivals* iv, ll n, int nv) {
+  iv->s = (ll*)malloc(sizeof(ll) * (n > 0 ? n : 1));
+  int ok = iv->s != 0;
+  for (int f = 0; f < 8; ++f) {
+    iv->v[f] = f < nv ? (double*)malloc(sizeof(double) * (n > 0 ? n : 1)) : 0;
+    ok = ok && (f >= nv || iv->v[f] != 0);
+  }
+  return ok;
+}
+
+static void ivals_free(ivals* iv) {
+  free(iv->s);
+  for (int f = 0; f < 8; ++f) free(iv->v[f]);
+}
+
+/* a copy of n intervals (rows s0, nv value columns v0) */
+static int ivals_copy(ivals* iv, ll n, int nv, const ll* s0, const double* const* v0) {
+  if (!ivals_alloc(iv, n, nv)) { ivals_free(iv); return 0; }
+  for (ll i = 0; i < n; ++i) {
+    iv->s[i] = s0[i];
+    for (int f = 0; f < nv; ++f) iv->v[f][i] = v0[f][i];
+  }
+  return 1;
+}
+
+/* interval `from` moved to position `to` (to <= from: compaction in place) */
+static inline void ivals_move(ivals* iv, ll to, ll from, int nv) {
+  iv->s[to] = iv->s[from];
+  for (int f = 0; f < nv; ++f) iv->v[f][to] = iv->v[f][from];
+}
+
+/* the next round's intervals: the `keep` undecided halves of `kid` (the round's scratch goes) */
+static ll ivals_advance(ivals* cur, ivals* kid, ll keep, void* scratch) {
+  free(scratch);
+  ivals_free(cur);
+  *cur = *kid;
+  return keep;
+}
+
+/* the end of a bisection: rows with intervals left fail; the buffers go */
+static void ivals_finish(ivals* iv, ll n, int status, unsigned char* failed) {
+  if (!status)
+    for (ll i = 0; i < n; ++i) failed[iv->s[i]] = 1;
+  ivals_free(iv);
+}
+
+/* append interval i of `from` (nv values, then `extra` when out_extra) to the outputs */
+static int ivals_emit(const ivals* from, ll i, int nv, ll* count, ll cap, ll* s_out,
+                      double** v_out) {
+  if (*count >= cap) return 0;
+  s_out[*count] = from->s[i];
+  for (int f = 0; f < nv; ++f) v_out[f][*count] = from->v[f][i];
+  ++*count;
+  return 1;
+}
+
+/* modal.phase_margins_from_t's bisection rounds: the undecided intervals (s, a, b, h_a, h_b,
+   h'_a, h'_b), n0 of them, are halved at the same points, with the same h (sw_h_single) and
+   certificates (sw_certify_h) as the numpy rounds, until every half has no crossing or exactly
+   one; the one-crossing halves come out (s, a, b, h_a, h_b) in the numpy rounds' order, and
+   failed[s] marks rows with intervals left after `rounds`. Returns 0; 3 when more than `cap`
+   brackets come out, 4 without memory (the caller then runs the numpy rounds). */
+int sw_bisect_h(ll n0, ll m, ll rounds, const ll* s0, const double* const* v0, const double* mu,
+                const double* c, const double* absc, const double* e, double slack, ll cap,
+                ll* fs, double** fv, ll* found, unsigned char* failed) {
+  enum { A, B, HA, HB, DA, DB };
+  ivals cur, kid;
+  if (m > 256) return 1;
+  if (!ivals_copy(&cur, n0, 6, s0, v0)) return 4;
+  ll n = n0, nf = 0;
+  int status = 0;
+  for (ll round = 0; round < rounds && n > 0 && !status; ++round) {
+    if (!ivals_alloc(&kid, 2 * n, 6)) { ivals_free(&kid); status = 4; break; }
+    double* mid = kid.v[B];  /* the left halves' right ends */
+    for (ll i = 0; i < n; ++i) {
+      const double a = cur.v[A][i], b = cur.v[B][i];
+      mid[i] = isinf(b) ? 100.0 * vmax(a, 1e-300)
+                        : ((a > 0 && b > 4.0 * a) ? sqrt(a * b) : 0.5 * (a + b));
+    }
+    double* hm = kid.v[HB];
+    double* dm = kid.v[DB];
+    sw_h_single(n, m, cur.s, mid, mu, c, e, hm, dm);
+    for (ll i = 0; i < n; ++i) {
+      const ll j = n + i;
+      kid.s[i] = kid.s[j] = cur.s[i];
+      kid.v[A][i] = cur.v[A][i]; kid.v[HA][i] = cur.v[HA][i]; kid.v[DA][i] = cur.v[DA][i];
+      kid.v[A][j] = mid[i]; kid.v[HA][j] = hm[i]; kid.v[DA][j] = dm[i];
+      kid.v[B][j] = cur.v[B][i]; kid.v[HB][j] = cur.v[HB][i]; kid.v[DB][j] = cur.v[DB][i];
+    }
+    unsigned char* flags = (unsigned char*)malloc(4 * n);
+    if (!flags) { ivals_free(&kid); status = 4; break; }
+    sw_certify_h1(2 * n, 1, m, kid.s, kid.v[A], kid.v[B], kid.v[HA], kid.v[HB], kid.v[DA],
+                 kid.v[DB], mu, absc, e, slack, flags, flags + 2 * n);
+    ll keep = 0;
+    for (ll i = 0; i < 2 * n; ++i) {
+      if (flags[2 * n + i]) {
+        if (!ivals_emit(&kid, i, 4, &nf, cap, fs, fv)) { status = 3; break; }
+      } else if (!flags[i]) {
+        ivals_move(&kid, keep++, i, 6);
+      }
+    }
+    n = ivals_advance(&cur, &kid, keep, flags);
+  }
+  ivals_finish(&cur, n, status, failed);
+  *found = nf;
+  return status;
+}
+
+/* batch_metrics._certify_all's bisection rounds: the intervals that failed the grid's
+   certificates (s, a, b, F_a, F'_a, F''_a, F_b, F'_b, F''_b), n0 of them, are halved at
+   _bisect_point with the same F (sw_eval_points) and certificates (sw_certify_fm) as the numpy
+   rounds, with the same per-row bookkeeping: p_lo (the best certified maximum so far, updated
+   in place) and failed (rows given up: a midpoint that does not split, or intervals left
+   after `rounds`). Certified crossing brackets (cs, cv) and peak brackets (ps, pv, pup: their
+   upper bound) come out in the numpy rounds' order. Returns 0; 3 when more than `cap`
+   brackets of a kind come out, 4 without memory. */
+int sw_bisect_fm(ll n0, ll m, ll rounds, const ll* s0, const double* const* v0,
+                 const double* mu, const double* c, const double* absc, const double* d2,
+                 const double* L2, const unsigned char* zero_dc, const double* xpm,
+                 double slack, double tiny_rel, double* p_lo, unsigned char* failed, ll cap,
+                 ll* cs, double** cv, ll* ncross, ll* ps, double** pv, double* pup,
+                 ll* npeak) {
+  enum { A, B, FA, F1A, F2A, FB, F1B, F2B };
+  ivals cur, kid;
+  if (m > 256) return 1;
+  if (!ivals_copy(&cur, n0, 8, s0, v0)) return 4;
+  ll n = n0, nc = 0, np_ = 0;
+  int status = 0;
+  for (ll round = 0; round < rounds && n > 0 && !status; ++round) {
+    double* mid = (double*)malloc(sizeof(double) * n);
+    if (!mid) { status = 4; break; }
+    for (ll i = 0; i < n; ++i) {
+      const double lo = cur.v[A][i], hi = cur.v[B][i];
+      mid[i] = isinf(hi) ? 100.0 * lo : (lo > 0.0 ? sqrt(lo * hi) : hi / 16.0);
+      if (!((mid[i] > lo) && (mid[i] < hi))) failed[cur.s[i]] = 1;
+    }
+    ll k = 0;
+    for (ll i = 0; i < n; ++i) {
+      if (failed[cur.s[i]]) continue;
+      mid[k] = mid[i];
+      ivals_move(&cur, k++, i, 8);
+    }
+    n = k;
+    if (n == 0) { free(mid); break; }
+    if (!ivals_alloc(&kid, 2 * n, 8)) { ivals_free(&kid); free(mid); status = 4; break; }
+    double* Fm = kid.v[FB];
+    double* F1m = kid.v[F1B];
+    double* F2m = kid.v[F2B];
+    sw_eval_points(n, 1, m, cur.s, mid, mu, c, d2, Fm, F1m, F2m);
+    for (ll i = 0; i < n; ++i) {
+      const ll j = n + i;
+      kid.s[i] = kid.s[j] = cur.s[i];
+      kid.v[A][i] = cur.v[A][i]; kid.v[B][i] = mid[i];
+      kid.v[FA][i] = cur.v[FA][i]; kid.v[F1A][i] = cur.v[F1A][i]; kid.v[F2A][i] = cur.v[F2A][i];
+      kid.v[A][j] = mid[i]; kid.v[B][j] = cur.v[B][i];
+      kid.v[FA][j] = Fm[i]; kid.v[F1A][j] = F1m[i]; kid.v[F2A][j] = F2m[i];
+      kid.v[FB][j] = cur.v[FB][i]; kid.v[F1B][j] = cur.v[F1B][i]; kid.v[F2B][j] = cur.v[F2B][i];
+    }
+    free(mid);
+    const ll n2 = 2 * n;
+    double* up = (double*)malloc(sizeof(double) * 2 * n2 + 4 * n2);
+    if (!up) { ivals_free(&kid); status = 4; break; }
+    double* fmax = up + n2;
+    unsigned char* flags = (unsigned char*)(up + 2 * n2);
+    unsigned char *cross_ok = flags, *peak_ok = flags + n2, *is_cross = flags + 2 * n2,
+                  *has_max = flags + 3 * n2;
+    sw_certify_fm1(n2, 1, m, kid.s, kid.v[A], kid.v[B], kid.v[FA], kid.v[F1A], kid.v[F2A],
+                  kid.v[FB], kid.v[F1B], kid.v[F2B], mu, absc, d2, L2, zero_dc, xpm, slack,
+                  tiny_rel, cross_ok, peak_ok, is_cross, has_max, up, fmax);
+    for (ll i = 0; i < n2; ++i)
+      if (has_max[i]) p_lo[kid.s[i]] = vmax(p_lo[kid.s[i]], fmax[i]);  /* np.maximum.at */
+    ll keep = 0;
+    for (ll i = 0; i < n2 && !status; ++i) {
+      const int low = up[i] <= p_lo[kid.s[i]];
+      const int ok = cross_ok[i] && (peak_ok[i] || low);
+      if (ok && is_cross[i] && !ivals_emit(&kid, i, 8, &nc, cap, cs, cv)) status = 3;
+      if (ok && has_max[i] && !low) {
+        if (np_ < cap) pup[np_] = up[i];
+        if (!ivals_emit(&kid, i, 8, &np_, cap, ps, pv)) status = 3;
+      }
+    }
+    for (ll i = 0; i < n2; ++i) {  /* the undecided halves, compacted in place */
+      const int low = up[i] <= p_lo[kid.s[i]];
+      if (!(cross_ok[i] && (peak_ok[i] || low))) ivals_move(&kid, keep++, i, 8);
+    }
+    n = ivals_advance(&cur, &kid, keep, up);
+  }
+  ivals_finish(&cur, n, status, failed);
+  *ncross = nc;
+  *npeak = np_;
+  return status;
+}
 """
 
 _FLAGS = ("-O3", "-fPIC", "-shared", "-ffp-contract=off", "-fno-math-errno")
@@ -567,9 +849,13 @@ def _library(switch: str = "on") -> ctypes.CDLL | None:
                     ("sw_h_single", [ll, ll, p, p, p, p, p, p, p]),
                     ("sw_certify_fm", [ll, ll, ll, p, *[p] * 14, d, d, *[p] * 6]),
                     ("sw_certify_h", [ll, ll, ll, p, *[p] * 9, d, p, p]),
+                    ("sw_certify_fm1", [ll, ll, ll, p, *[p] * 14, d, d, *[p] * 6]),
+                    ("sw_certify_h1", [ll, ll, ll, p, *[p] * 9, d, p, p]),
                     ("sw_g_neg", [ll, ll, ll, p, p, p, p, p]),
                     ("sw_modal_inverse", [ll, ll, p, p, p, p, p]),
                     ("sw_residues", [ll, ll, ll, p, p, p, p, p]),
+                    ("sw_bisect_h", [ll, ll, ll, p, p, p, p, p, p, d, ll, p, p, p, p]),
+                    ("sw_bisect_fm", [ll, ll, ll, p, p, *[p] * 7, d, d, p, p, ll, *[p] * 7]),
                 ):
                     fn = getattr(lib, name)
                     fn.argtypes, fn.restype = args, ctypes.c_int
@@ -717,7 +1003,7 @@ def certify_fm(
     zd = np.ascontiguousarray(zero_dc, dtype=np.uint8)
     flags = np.empty((4, K, M), dtype=np.uint8)
     upper, fmax = np.empty((K, M)), np.empty((K, M))
-    lib.sw_certify_fm(
+    (lib.sw_certify_fm1 if M == 1 else lib.sw_certify_fm)(
         K,
         M,
         mu.shape[1],
@@ -756,7 +1042,7 @@ def certify_h(
         raise ValueError(f"certify_h: at most {MAX_TERMS} terms per row")
     r = _rows(rows, mu.shape[0], K)
     flags = np.empty((2, K, M), dtype=np.uint8)
-    lib.sw_certify_h(
+    (lib.sw_certify_h1 if M == 1 else lib.sw_certify_h)(
         K,
         M,
         mu.shape[1],
@@ -814,3 +1100,101 @@ def residues(v: _C, v_inv: _C, b: _F, c: _F) -> _C:
     out = np.empty((N, m, n), dtype=np.complex128)
     lib.sw_residues(N, n, m, *map(_ptr, (v, v_inv, b, c, out)))
     return out
+
+
+def _pointers(columns: list[_F]) -> ctypes.Array:
+    """A C array of the data pointers of ``columns``."""
+    return (ctypes.c_void_p * len(columns))(*(c.ctypes.data for c in columns))
+
+
+def _growing(attempt: Callable[[int], tuple[int, object]], cap: int) -> object:
+    """``attempt(cap)``'s result, with ``cap`` growing 4× while the C call reports that its
+    outputs were too small (status 3); None on any other failure (the numpy path then)."""
+    while True:
+        status, result = attempt(cap)
+        if status != 3:
+            return None if status else result
+        cap *= 4
+
+
+def bisect_h(
+    s: NDArray[np.intp],
+    ends: tuple[_F, ...],
+    mu: _C,
+    c: _C,
+    absc: _F,
+    e: _F,
+    slack: float,
+    rounds: int,
+) -> tuple[tuple[NDArray, ...], NDArray[np.bool_]] | None:
+    """``modal.phase_margins_from_t``'s bisection rounds compiled (the same brackets, in order).
+
+    ``s`` (n,) the rows of the undecided intervals, ``ends`` their ``(a, b, h_a, h_b, h'_a,
+    h'_b)``; returns the one-crossing brackets ``(s, a, b, h_a, h_b)`` and the rows with
+    intervals left after ``rounds``, or None when the kernels are off (numpy rounds then).
+    """
+    lib = _library()
+    if lib is None or mu.shape[1] > MAX_TERMS:
+        return None
+    mu, c, absc, e = _cplx(mu), _cplx(c), _real(absc), _real(e)
+    s = np.ascontiguousarray(s, dtype=np.int64)
+    cols = [_real(v) for v in ends]
+
+    def attempt(cap: int) -> tuple[int, object]:
+        fs, fv = np.empty(cap, dtype=np.int64), [np.empty(cap) for _ in range(4)]
+        found = ctypes.c_longlong(0)
+        failed = np.zeros(mu.shape[0], dtype=np.uint8)
+        status = lib.sw_bisect_h(
+            s.size, mu.shape[1], rounds, _ptr(s), _pointers(cols),
+            *map(_ptr, (mu, c, absc, e)), slack, cap, _ptr(fs), _pointers(fv),
+            ctypes.byref(found), _ptr(failed),
+        )  # fmt: skip
+        k = found.value
+        return status, ((fs[:k], *(v[:k] for v in fv)), failed.view(np.bool_))
+
+    return _growing(attempt, 4 * s.size + 64)  # type: ignore[return-value]
+
+
+def bisect_fm(
+    s: NDArray[np.intp],
+    ends: tuple[_F, ...],
+    per_row: tuple[NDArray, ...],
+    p_lo: _F,
+    failed: NDArray[np.bool_],
+    slack: float,
+    tiny_rel: float,
+    rounds: int,
+) -> tuple[tuple[NDArray, ...], tuple[NDArray, ...], _F, _F, NDArray[np.bool_]] | None:
+    """``batch_metrics._certify_all``'s bisection rounds compiled (the same brackets, in order).
+
+    ``s`` (n,) the rows of the intervals the grid left, ``ends`` their ``(a, b, F_a, F'_a,
+    F''_a, F_b, F'_b, F''_b)``, ``per_row`` ``(mu, c, absc, d2, L2, zero_dc, x_peak_max)``;
+    ``p_lo``, ``failed`` per row as the rounds start. Returns the crossing brackets
+    ``(s, *ends)``, the peak brackets, their upper bounds, and ``p_lo``, ``failed`` after the
+    rounds; None when the kernels are off.
+    """
+    lib = _library()
+    mu, c, absc, d2, L2, zero_dc, x_peak_max = per_row
+    if lib is None or mu.shape[1] > MAX_TERMS:
+        return None
+    model = [_cplx(mu), _cplx(c), _real(absc), _real(d2), _real(L2)]
+    model += [np.ascontiguousarray(zero_dc, dtype=np.uint8), _real(x_peak_max)]
+    s = np.ascontiguousarray(s, dtype=np.int64)
+    cols = [_real(v) for v in ends]
+
+    def attempt(cap: int) -> tuple[int, object]:
+        lo, fail = _real(p_lo).copy(), np.ascontiguousarray(failed, dtype=np.uint8).copy()
+        cs, ps = np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64)
+        cv, pv = [np.empty(cap) for _ in range(8)], [np.empty(cap) for _ in range(8)]
+        pup = np.empty(cap)
+        nc, npk = ctypes.c_longlong(0), ctypes.c_longlong(0)
+        status = lib.sw_bisect_fm(
+            s.size, mu.shape[1], rounds, _ptr(s), _pointers(cols), *map(_ptr, model), slack,
+            tiny_rel, _ptr(lo), _ptr(fail), cap, _ptr(cs), _pointers(cv), ctypes.byref(nc),
+            _ptr(ps), _pointers(pv), _ptr(pup), ctypes.byref(npk),
+        )  # fmt: skip
+        k, q = nc.value, npk.value
+        cross, peaks = (cs[:k], *(v[:k] for v in cv)), (ps[:q], *(v[:q] for v in pv))
+        return status, (cross, peaks, pup[:q], lo, fail.view(np.bool_))
+
+    return _growing(attempt, 4 * s.size + 64)  # type: ignore[return-value]

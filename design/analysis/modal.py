@@ -114,9 +114,12 @@ class ModalStack:
         """G(jw) of one output (residues ``r`` (N, n), ``b``, ``c`` (N, n), ``d`` (N,)) for w of
         shape (N,) or (N, m) [rad/s]; direct solves for the samples flagged ``direct``."""
         w2 = w if w.ndim == 2 else w[:, None]
-        g = d[:, None] + np.sum(
-            r[:, None, :] / (1j * w2[:, :, None] - self.lam[:, None, :]), axis=2
-        )
+        if kernels.available() and r.shape[1] <= kernels.MAX_TERMS:  # the same sums in C
+            g = kernels.g_neg(-(1j * w2), self.lam, r, d)
+        else:
+            g = d[:, None] + np.sum(
+                r[:, None, :] / (1j * w2[:, :, None] - self.lam[:, None, :]), axis=2
+            )
         idx = np.flatnonzero(self.direct)
         for j in range(w2.shape[1]) if idx.size else ():
             g[idx, j] = direct_response(self.a[idx], b[idx], c[idx], d[idx], w2[idx, j])
@@ -346,6 +349,11 @@ def phase_margins_from_t(lam: _C, r: _C, dd: _F) -> tuple[_F, _B]:
     todo = ~(none | one)
     s, a, b, ha, hb, da, db = (v[todo] for v in (s, a, b, ha, hb, da, db))
     failed = np.zeros(K, dtype=bool)
+    compiled = kernels.bisect_h(s, (a, b, ha, hb, da, db), mu, c, absc, e, _SLACK, _ROUNDS)
+    if compiled is not None:  # every round in one C call: the same brackets, in order
+        brackets, failed = compiled
+        found.append(brackets)
+        s = s[:0]
     for _ in range(_ROUNDS):
         if not s.size:
             break
@@ -376,7 +384,10 @@ def phase_margins_from_t(lam: _C, r: _C, dd: _F) -> tuple[_F, _B]:
     if fs.size:
         root = _newton(fs, lo, hi, hlo, hhi, mu, c, e)
         w = np.sqrt(root)
-        t = dd[fs] + np.sum(r[fs] / (1j * w[:, None] - lam[fs]), axis=1)
+        if kernels.available() and lam.shape[1] <= kernels.MAX_TERMS:  # the same sum in C
+            t = kernels.g_neg(-(1j * w[:, None]), lam[fs], r[fs], dd[fs])[:, 0]
+        else:
+            t = dd[fs] + np.sum(r[fs] / (1j * w[:, None] - lam[fs]), axis=1)
         loop = -t / (1.0 + t)
         value = np.mod(np.degrees(np.angle(loop)), 360.0) - 180.0
         order = np.lexsort((np.abs(value), fs))

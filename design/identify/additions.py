@@ -66,7 +66,10 @@ class Addition:
 
     name: str
     placement: str
+    """Where the element sits, as the report and the identification record print it."""
     in_loop: bool
+    """Inside the FCA loop: built into the loop, it changes the closed loop and its stability;
+    outside, its response multiplies the loop's (adds in dB and degrees)."""
     parameters: tuple[FreeParameter, ...]
 
 

@@ -168,14 +168,23 @@ class TimeProblem:
 
     kind: PlantKind
     hydraulics: str
+    """Valve and chamber model of the closed loop (``build``'s ``hydraulics``)."""
     base: PlantParameters
+    """Values of the plant parameters that are not fitted."""
     free: tuple[FreeParameter, ...]
+    """The fitted parameters; lower bounds raised by :func:`time_bounds` to what the log's
+    step resolves."""
     step_s: float
+    """Sample period of the log [s]."""
     samples: int
     interval: int = 50
+    """Samples per shooting interval; ``samples - 1`` must be a multiple of it."""
     substeps: int = 1
+    """Runge–Kutta steps per sample."""
     additions: tuple[str, ...] = ()
-    compiled: bool | None = None  # None: compile when the log has ≥ COMPILE_SAMPLES samples
+    """Names of the :data:`~.additions.ADDITIONS` in the model."""
+    compiled: bool | None = None
+    """Compile the sample steps to C; None: when the log has ≥ :data:`COMPILE_SAMPLES` samples."""
 
     def __post_init__(self) -> None:
         allowed = set(PlantParameters.names())

@@ -35,6 +35,7 @@ from swashlab.design.analysis import metrics
 from swashlab.design.analysis.evaluation import Design, Evaluation, evaluate
 from swashlab.design.analysis.symbolic import SymbolicDesign
 from swashlab.design.analysis.threads import one_blas_thread
+from swashlab.design.forking import fork_map
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
 from swashlab.design.optimise.base import (
     Candidates,
@@ -363,71 +364,86 @@ def solve_bandwidth(
 
         sobol = qmc.Sobol(len(lo), scramble=True, seed=seed)
         points += list(sobol.random(2 ** math.ceil(math.log2(n_random)))[:n_random])
-    results = []
     progress.phase("ipopt", len(points), "starts")
-    for number, u0 in enumerate(points, start=1):
-        form.iterations.listener = iteration_listener(
-            progress, number - 1, "bandwidth", scale=F_REF_HZ, start=f"{number} of {len(points)}"
-        )
-        z0 = lo + u0 * (hi - lo)
-        bw0 = _start_bandwidth_hz(problem.design(z0, form.sym), problem.output)
-        if not math.isfinite(bw0):
-            results.append(
-                IpoptStart(
-                    tuple(z0),
-                    tuple(z0),
-                    "unstable start",
-                    False,
-                    0,
-                    0.0,
-                    math.nan,
-                    None,
-                    "the start is unstable; skipped",
-                )
-            )
-            progress.note(f"ipopt start {number} of {len(points)}: unstable, skipped")
-            continue
-        t0 = bw0 / F_REF_HZ
-        started = time.perf_counter()
-        u, t, stats = form.run(np.asarray(u0), [t0])
-        seconds = time.perf_counter() - started
-        z = lo + np.clip(u, 0.0, 1.0) * (hi - lo)  # IPOPT relaxes bounds by ~1e-8
-        exact = evaluate(problem.design(z, form.sym))
-        status = str(stats.get("return_status", "unknown"))
-        solved = status in IPOPT_SOLVED
-        reason = ""
-        bw = math.nan
-        if not exact.stable:
-            reason = "the IPOPT point is unstable in the exact check"
-        else:
-            bw = exact.channels[problem.output].bandwidth_hz
-            if abs(bw - t * F_REF_HZ) > 1e-3 * bw:
-                reason = (
-                    f"exact bandwidth {bw:.4g} Hz differs from IPOPT's crossing "
-                    f"{t * F_REF_HZ:.4g} Hz (another crossing between grid points)"
-                )
-        success = solved and not reason
-        if not solved and not reason:
-            reason = f"IPOPT: {status}"
-        progress.note(
-            f"ipopt start {number} of {len(points)}: {status}, "
-            f"{int(stats.get('iter_count', 0))} iterations, {seconds:.1f} s, "
-            f"bandwidth {bw:.4g} Hz" + (f" ({reason})" if reason else "")
-        )
-        results.append(
-            IpoptStart(
-                tuple(z0),
-                tuple(z),
-                status,
-                success,
-                int(stats.get("iter_count", 0)),
-                seconds,
-                bw,
-                exact,
-                reason,
-            )
-        )
+    total = len(points)
+
+    def one(item: tuple[int, np.ndarray]) -> IpoptStart:
+        number, u0 = item
+        return _solve_start(form, problem, number, total, u0, progress)
+
+    # the starts are independent: each next one in a forked child (its progress lines go to the
+    # same stream, stamped on the same clock), each start's result the same
+    results = fork_map(one, list(enumerate(points, start=1)))
     return IpoptResult(tuple(results), form.build_seconds)
+
+
+def _solve_start(
+    form: _Formulation,
+    problem: BandwidthProblem,
+    number: int,
+    total: int,
+    u0: np.ndarray,
+    progress: Progress,
+) -> IpoptStart:
+    """IPOPT from ``u0`` (the design in [0, 1]), start ``number`` of ``total``, with the exact
+    check of its end point."""
+    form.iterations.listener = iteration_listener(
+        progress, number - 1, "bandwidth", scale=F_REF_HZ, start=f"{number} of {total}"
+    )
+    lo, hi = form.lo, form.hi
+    z0 = lo + u0 * (hi - lo)
+    bw0 = _start_bandwidth_hz(problem.design(z0, form.sym), problem.output)
+    if not math.isfinite(bw0):
+        progress.note(f"ipopt start {number} of {total}: unstable, skipped")
+        return IpoptStart(
+            tuple(z0),
+            tuple(z0),
+            "unstable start",
+            False,
+            0,
+            0.0,
+            math.nan,
+            None,
+            "the start is unstable; skipped",
+        )
+    t0 = bw0 / F_REF_HZ
+    started = time.perf_counter()
+    u, t, stats = form.run(np.asarray(u0), [t0])
+    seconds = time.perf_counter() - started
+    z = lo + np.clip(u, 0.0, 1.0) * (hi - lo)  # IPOPT relaxes bounds by ~1e-8
+    exact = evaluate(problem.design(z, form.sym))
+    status = str(stats.get("return_status", "unknown"))
+    solved = status in IPOPT_SOLVED
+    reason = ""
+    bw = math.nan
+    if not exact.stable:
+        reason = "the IPOPT point is unstable in the exact check"
+    else:
+        bw = exact.channels[problem.output].bandwidth_hz
+        if abs(bw - t * F_REF_HZ) > 1e-3 * bw:
+            reason = (
+                f"exact bandwidth {bw:.4g} Hz differs from IPOPT's crossing "
+                f"{t * F_REF_HZ:.4g} Hz (another crossing between grid points)"
+            )
+    success = solved and not reason
+    if not solved and not reason:
+        reason = f"IPOPT: {status}"
+    progress.note(
+        f"ipopt start {number} of {total}: {status}, "
+        f"{int(stats.get('iter_count', 0))} iterations, {seconds:.1f} s, "
+        f"bandwidth {bw:.4g} Hz" + (f" ({reason})" if reason else "")
+    )
+    return IpoptStart(
+        tuple(z0),
+        tuple(z),
+        status,
+        success,
+        int(stats.get("iter_count", 0)),
+        seconds,
+        bw,
+        exact,
+        reason,
+    )
 
 
 def _start_bandwidth_hz(design: Design, output: str) -> float:

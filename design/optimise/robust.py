@@ -98,13 +98,23 @@ class RobustEvaluator:
         for c in constraints:
             self.larger_is_worse[c.key] = c.max is not None
 
-    def per_sample(self, values: np.ndarray) -> dict[str, np.ndarray]:
-        """Every metric of every (design, sample) pair, shaped (N, S)."""
+    @property
+    def needs(self) -> tuple[str, ...]:
+        """The keys :meth:`evaluate` reads: stability and every objective and constraint."""
+        return ("stable", "max_real_pole", *self.larger_is_worse)
+
+    def per_sample(
+        self, values: np.ndarray, keys: Sequence[str] | None = None
+    ) -> dict[str, np.ndarray]:
+        """Every metric (or those of ``keys``) of every (design, sample) pair, shaped (N, S).
+
+        All the pairs are one batch of the evaluator (the fast engine's compiled matrices and
+        one eigen-decomposition per pair)."""
         values = np.atleast_2d(values)
         n, s = values.shape[0], self.samples.shape[0]
         rows = np.concatenate([np.repeat(values, s, axis=0), np.tile(self.samples, (n, 1))], axis=1)
         if self.usage_at == "each_sample":
-            out = self.evaluator.evaluate(rows)
+            out = self.evaluator.evaluate(rows, keys=keys)
             return {k: v.reshape(n, s) for k, v in out.items()}
         rotor = f"{self.evaluator.rotor_output}.bandwidth_hz"
 
@@ -115,11 +125,14 @@ class RobustEvaluator:
                 return np.repeat(np.nanmin(bandwidth, axis=1), s)
 
         # one chunk, so that every design's samples are in it together
-        out = self.evaluator.evaluate(rows, usage_frequency_hz=guaranteed, chunk=rows.shape[0])
+        out = self.evaluator.evaluate(
+            rows, usage_frequency_hz=guaranteed, chunk=rows.shape[0], keys=keys
+        )
         return {k: v.reshape(n, s) for k, v in out.items()}
 
     def evaluate(self, values: np.ndarray) -> dict[str, np.ndarray]:
-        full = self.per_sample(values)
+        """The worst case over the samples of every objective and constraint key, per design."""
+        full = self.per_sample(values, self.needs)
         out = {
             "stable": full["stable"].all(axis=1),
             "max_real_pole": full["max_real_pole"].max(axis=1),
@@ -206,7 +219,8 @@ def exchange_ipopt(
         return problem.params.replace(**dict(zip(names, robust.samples[i], strict=True)))
 
     design = np.asarray(start, float)
-    full = robust.per_sample(design[None, :])
+    needs = (*robust.needs, objective_key, *(c.key for c in constraints))
+    full = robust.per_sample(design[None, :], needs)
     bandwidth = full[objective_key][0]
     order = np.argsort(np.nan_to_num(bandwidth, nan=-np.inf))
     active = sorted({0, *order[: ACTIVE_START - 1].tolist()})
@@ -233,7 +247,7 @@ def exchange_ipopt(
             progress=progress,
         )
         candidate = np.array(result.design)
-        full = robust.per_sample(candidate[None, :])
+        full = robust.per_sample(candidate[None, :], needs)
         stable = full["stable"][0]
         violation = np.where(stable, 0.0, 1e3)
         violated: dict[str, int] = {} if stable.all() else {"stable": int((~stable).sum())}

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swashlab.design.forking import fork_map
 from swashlab.design.optimise.base import FEASIBILITY_RTOL, Problem, constraint_matrix
 
 __all__ = ["SCREEN_SAMPLES", "Screen", "sobol_screen"]
@@ -59,6 +60,20 @@ class Screen:
         }
 
 
+def _evaluate_halves(problem: Problem, values: np.ndarray) -> dict[str, np.ndarray]:
+    """``problem.evaluator.evaluate(values)``, the second half of the rows on the other core
+    (:func:`~swashlab.design.forking.fork_map`): each row's metrics do not depend on the other
+    rows of its batch, so the joined arrays equal one batch's (a test checks it)."""
+    half = (values.shape[0] // 2) & ~63  # a multiple of 64 rows: the kernels' tiles stay aligned
+    if half == 0:
+        return problem.evaluator.evaluate(values)
+    parts = fork_map(problem.evaluator.evaluate, [values[:half], values[half:]])
+    rows = zip(parts, [half, values.shape[0] - half], strict=True)
+    if any(np.ndim(v) == 0 or len(v) != n for part, n in rows for v in part.values()):
+        return problem.evaluator.evaluate(values)  # not one value per row: not split
+    return {key: np.concatenate([parts[0][key], parts[1][key]]) for key in parts[0]}
+
+
 def sobol_screen(problem: Problem, seed: int, *, samples: int = SCREEN_SAMPLES) -> Screen:
     """Evaluate ``samples`` scrambled Sobol points of the box in one batch (uniform in log for
     the log variables)."""
@@ -71,7 +86,7 @@ def sobol_screen(problem: Problem, seed: int, *, samples: int = SCREEN_SAMPLES) 
     safe_low, safe_high = np.where(logs, low, 1.0), np.where(logs, high, 1.0)
     log_values = np.exp(np.log(safe_low) + u * (np.log(safe_high) - np.log(safe_low)))
     values = np.where(logs, log_values, low + u * (high - low))
-    out = problem.evaluator.evaluate(values)
+    out = _evaluate_halves(problem, values)
     matrix = constraint_matrix(out, problem.constraints)
     violation = np.clip(matrix, 0.0, None).sum(axis=1)
     sign = 1.0 if problem.objectives[0].direction == "maximize" else -1.0

@@ -18,7 +18,6 @@ from swashlab.design.report.document import Doc
 from swashlab.design.report.reading import (
     fmt,
     metric_format,
-    metric_of,
     metric_unit,
     num,
     record_name,
@@ -127,7 +126,7 @@ def _value(row: dict, key: str) -> str:
     value = row[key]
     if row["kind"] == "plant" and value is None:
         return "default"
-    spec = metric_format(metric_of(row["name"])) if row["kind"] != "variable" else ".5g"
+    spec = metric_format(row["name"]) if row["kind"] != "variable" else ".5g"
     return fmt(value, spec)
 
 
@@ -149,7 +148,7 @@ def calibration_section(doc: Doc, records: Sequence[dict]) -> list[dict[str, Any
         )
         table = []
         for row in rows:
-            unit = metric_unit(metric_of(row["name"])) if row["kind"] != "plant" else ""
+            unit = metric_unit(row["name"]) if row["kind"] != "plant" else ""
             relative = row["relative_change"]
             active = ""
             if row["kind"] == "constraint":

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from swashlab.design.analysis.evaluation import Design
-from swashlab.design.optimise.search import UNSTABLE_PENALTY
+from swashlab.design.optimise.base import UNSTABLE_PENALTY
 from swashlab.design.records import save_figure_atomic
 from swashlab.design.report.bode import bode_overlay
 from swashlab.design.report.designs import Entry

@@ -102,15 +102,17 @@ def record_study(record: dict) -> dict:
     return record.get("study") or {}
 
 
-def metric_unit(metric: str) -> str:
-    """The unit of a metric (the registry's); "" when unknown or dimensionless."""
-    info = REGISTRY.get(metric)
+def metric_unit(label: str) -> str:
+    """The unit of a metric or of a label such as ``bandwidth_hz(x_R)`` (the registry's); ""
+    when unknown or dimensionless."""
+    info = REGISTRY.get(metric_of(label))
     return "" if info is None or info.unit == "-" else info.unit
 
 
-def metric_format(metric: str) -> str:
-    """The format spec a metric's values are printed with (the registry's; ``.4g`` if unknown)."""
-    info = REGISTRY.get(metric)
+def metric_format(label: str) -> str:
+    """The format spec a metric's (or a label's, as :func:`metric_unit`) values are printed with
+    (the registry's; ``.4g`` if unknown)."""
+    info = REGISTRY.get(metric_of(label))
     return ".4g" if info is None else info.format
 
 

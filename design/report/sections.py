@@ -251,8 +251,8 @@ def _answer(record: dict, best: dict) -> str:
     parts = []
     robust = (record.get("robust") or {}).get("robust_design")
     for label, value in (best.get("objectives") or {}).items():
-        unit = metric_unit(metric_of(label)) if num(value) is not None else ""
-        text = f"{label} {fmt(value, metric_format(metric_of(label)))} {unit}".rstrip()
+        unit = metric_unit(label) if num(value) is not None else ""
+        text = f"{label} {fmt(value, metric_format(label))} {unit}".rstrip()
         if robust:
             key = next((k[len("nominal_") :] for k in robust if k.startswith("nominal_")), "")
             text = (
@@ -353,8 +353,8 @@ def best_section(doc: Doc, records: Sequence[dict]) -> None:
                     [
                         k,
                         objectives.get(k, {}).get("direction", "?"),
-                        fmt(v, metric_format(metric_of(k))),
-                        metric_unit(metric_of(k)) or "–",
+                        fmt(v, metric_format(k)),
+                        metric_unit(k) or "–",
                     ]
                     for k, v in best["objectives"].items()
                 ],

@@ -13,6 +13,7 @@ import tempfile
 from importlib import metadata
 from pathlib import Path
 
+from swashlab.design.forking import Pending
 from swashlab.design.records import write_json_atomic
 from swashlab.design.report.calibration import calibration_section
 from swashlab.design.report.claims import claims_section
@@ -34,7 +35,7 @@ from swashlab.design.report.sections import (
     provenance_section,
 )
 from swashlab.design.report.verification import FIGURE as VERIFICATION_FIGURE
-from swashlab.design.report.verification import verification_section
+from swashlab.design.report.verification import start_verification, verification_section
 from swashlab.models.errors import BadInput, OutputExists
 
 __all__ = ["REPORT_FILES", "write_report"]
@@ -46,6 +47,16 @@ REPORT_FILES = ("report.md", "report.html", "summary.json", "bode.png")
 
 
 def _build(records: list[dict], folder: Path) -> None:
+    # the nonlinear verification (the report's longest part) runs on the other core meanwhile
+    pending = start_verification(records, folder)
+    try:
+        _build_with(records, folder, pending)
+    finally:
+        if pending is not None:
+            pending.cancel()
+
+
+def _build_with(records: list[dict], folder: Path, pending: Pending | None) -> None:
     first = records[0]
     reference = next((r for r in records if r.get("thesis_strategies")), first)
     info = record_study(first).get("study", {})
@@ -94,7 +105,7 @@ def _build(records: list[dict], folder: Path) -> None:
             f"two): {', '.join(skipped)}."
         )
     robust_section(doc, records)
-    verification = verification_section(doc, records, folder)
+    verification = verification_section(doc, records, folder, pending)
     table = metrics_section(doc, records, entries, reference, bode)
     claims = claims_section(doc, records, reference)
 

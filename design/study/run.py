@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
+import functools
 import hashlib
 import json
 import math
@@ -29,6 +30,7 @@ import numpy as np
 from swashlab.design.analysis.batch import BatchEvaluator
 from swashlab.design.analysis.evaluation import Design, Evaluation, evaluate, evaluate_strategies
 from swashlab.design.analysis.registry import REGISTRY
+from swashlab.design.forking import Pending, fork_map, start
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
 from swashlab.design.loop.strategies import strategies
 from swashlab.design.optimise.base import (
@@ -44,8 +46,6 @@ from swashlab.design.optimise.base import (
 from swashlab.design.optimise.ipopt import BandwidthProblem
 from swashlab.design.optimise.ipopt import start_record as ipopt_start_record
 from swashlab.design.optimise.registry import OPTIMISERS, Entry, optimiser
-from swashlab.design.optimise.search import PlanChanged, screen
-from swashlab.design.optimise.storage import open_storage
 from swashlab.design.progress import as_progress, events_only
 from swashlab.design.records import write_json_atomic
 from swashlab.design.study.schema import Study, resolve_limit
@@ -310,9 +310,16 @@ def study_problem(
     """The study as an optimiser's problem, evaluated by ``evaluator`` (default: the batched
     evaluator of the nominal plant); ``smooth`` adds IPOPT's form (:func:`ipopt_problem`)."""
     variables, objectives, constraints = optuna_specs(ctx)
-    if evaluator is None:
+    if evaluator is None:  # the optimisers read the objective and constraint keys alone
+        needs = [*(o.key for o in objectives), *(c.key for c in constraints)]
         evaluator = BatchEvaluator(
-            ctx.kind, ctx.structure, ctx.params, ctx.controller, ctx.variables, load=_load(ctx)
+            ctx.kind,
+            ctx.structure,
+            ctx.params,
+            ctx.controller,
+            ctx.variables,
+            load=_load(ctx),
+            needs=needs,
         )
     return Problem(
         tuple(variables),
@@ -351,6 +358,8 @@ def _optimise(
     back end with its polish shared (:func:`~swashlab.design.optimise.tasks.shared_optimiser`)
     on the worker's store, and the record claim taken before the exact re-check (its lease is
     the caller's to release, after the record)."""
+    from swashlab.design.optimise.search import PlanChanged  # here: Optuna, not for a report
+
     study = ctx.study
     store = lease = None
     if shared is not None:
@@ -385,7 +394,7 @@ def open_store(study: Study, slot: int = 0) -> tuple[Store, Any]:
     """The study's Optuna storage as a :class:`Store`, with this worker's lease on ``slot`` (or
     the first free slot after it); a storage URL that cannot be used is one line naming the
     study file and ``study.storage``, before anything is written."""
-    from swashlab.design.optimise.storage import Lease, StorageError, StorageSpec
+    from swashlab.design.optimise.storage import Lease, StorageError, StorageSpec, open_storage
 
     spec = StorageSpec(study.study.storage, study.journal_path)
     try:
@@ -399,6 +408,8 @@ def open_store(study: Study, slot: int = 0) -> tuple[Store, Any]:
 def screened_starts(ctx: StudyContext, count: int) -> list:
     """The best ``count`` points of a batched Sobol screen of the study's box, least violated
     first (:func:`~swashlab.design.optimise.search.screen`)."""
+    from swashlab.design.optimise.search import screen
+
     if count <= 0:
         return []
     return screen(study_problem(ctx), count, ctx.study.study.seed)
@@ -407,7 +418,8 @@ def screened_starts(ctx: StudyContext, count: int) -> list:
 def _pick_best(
     ctx: StudyContext, candidates: list, source: str, limit: int = 8, keep: list | None = None
 ) -> dict | None:
-    records = [ctx.record_design(c, source) for c in candidates[:limit]]
+    # independent exact evaluations: in forked children beside this process (same records)
+    records = fork_map(functools.partial(ctx.record_design, source=source), candidates[:limit])
     if keep is not None:
         keep.extend(records)
     if not records:
@@ -425,10 +437,28 @@ def _score(ctx: StudyContext, record: dict) -> tuple[bool, float]:
     return (record["feasible"], sign * value if math.isfinite(value) else -math.inf)
 
 
-def _strategies_record(ctx: StudyContext, best: dict | None) -> list[dict]:
+def _strategy_evaluations(ctx: StudyContext) -> list[Evaluation]:
+    """The exact evaluation of each thesis strategy of the study's plant, in table order."""
+    return [ev for _, ev in evaluate_strategies(strategies(ctx.kind, ctx.params))]
+
+
+def _strategies_record(
+    ctx: StudyContext, best: dict | None, evaluations: Pending | None = None
+) -> list[dict]:
+    """One row per thesis strategy; ``evaluations``: :func:`_strategy_evaluations` started in
+    a forked child when the run began (None: evaluated here)."""
     rows = []
     output = rotor_output(ctx.kind)
-    for s, ev in evaluate_strategies(strategies(ctx.kind, ctx.params)):
+    items = strategies(ctx.kind, ctx.params)
+    evs = None
+    if evaluations is not None:
+        try:
+            evs = evaluations.result()
+        except Exception:  # the child failed: evaluate here, where an error is the real one
+            evs = None
+    if evs is None:
+        evs = _strategy_evaluations(ctx)
+    for s, ev in zip(items, evs, strict=True):
         feasible, checks = ctx.check(ev)
         physical = [r for r in checks if r["constraint"].startswith(("sine_", "step_"))]
         row = {
@@ -606,11 +636,38 @@ def run_study(
     ``progress`` (:mod:`swashlab.design.progress`; None: silent) hears every phase: the search's
     batches, IPOPT's starts and iterations, the exchange rounds, the exact checks."""
     progress = as_progress(progress)
-    events = events_only(progress)
     ctx = StudyContext(study)
     entry = OPTIMISERS[study.optimizer.method]
     status: dict[str, Any] = {}
     started = time.perf_counter()
+    # the thesis strategies do not depend on the optimum: evaluated on the other core meanwhile
+    # (not by a shared run's workers: only the one holding the record claim writes the record)
+    pending = None
+    if study.compare.thesis_strategies and shared is None:
+        pending = start(_strategy_evaluations, ctx)
+    try:
+        return _run_study(
+            study, ctx, entry, status, started, quick, progress, accept, shared, pending
+        )
+    finally:
+        if pending is not None:
+            pending.cancel()
+
+
+def _run_study(
+    study: Study,
+    ctx: StudyContext,
+    entry: Entry,
+    status: dict[str, Any],
+    started: float,
+    quick: bool,
+    progress: Progress,
+    accept: Callable[..., dict] | None,
+    shared,
+    pending: Pending | None,
+) -> dict:
+    """The body of :func:`run_study`; ``pending``: the thesis strategies' evaluations."""
+    events = events_only(progress)
     if entry.searches and study.robust is not None:
         status, best, robust_record = _run_robust(ctx, entry, quick, progress, shared)
     else:
@@ -650,7 +707,7 @@ def run_study(
     if study.compare.thesis_strategies:
         events.note("evaluating the thesis strategies beside it")
         optimised = best if entry.searches else None
-        record["thesis_strategies"] = _strategies_record(ctx, optimised)
+        record["thesis_strategies"] = _strategies_record(ctx, optimised, pending)
     record["seconds"] = time.perf_counter() - started
     write_json_atomic(study.results_dir / RESULT_FILE, record)
     if shared is not None:

@@ -21,6 +21,12 @@ hydraulics) goes onto the rig of :mod:`swashlab.models.rig` and is simulated:
 
 Each check gives its numbers, the linear model's figure for the same metric and a one-line
 verdict derived from them. A run that fails is a check with ``ok=False`` and the reason.
+
+Cost: the linear loop is built, decomposed and evaluated once per verification (only what the
+checks need of :func:`~swashlab.design.analysis.evaluation.evaluate`); the rigs integrate at
+the highest BDF order the closed loop's modes allow (:func:`~swashlab.models.runs.bdf_max_order`:
+3 for the main study's best design, whose saturated and end-stop runs then take 26-51 % less
+time, with the numbers of order 2 within 0.004 dB, 0.013° and 0.06 %).
 """
 
 from __future__ import annotations
@@ -33,8 +39,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from swashlab.design.analysis.evaluation import Design, evaluate
-from swashlab.design.analysis.metrics import frequency_response
+from swashlab.design.analysis import metrics
+from swashlab.design.analysis.evaluation import Design, Usage, sine_usage, step_usage
 from swashlab.design.analysis.modal import ModalStack
 from swashlab.design.loop.architecture import controlled_system
 from swashlab.design.progress import SILENT, Progress
@@ -42,7 +48,7 @@ from swashlab.design.verify.stiffness import DEFAULT_BAND_HZ, load_metrics
 from swashlab.models.extraction import response
 from swashlab.models.replay import Rig, UsagePeaks, usage_peaks
 from swashlab.models.rig import RigParameters
-from swashlab.models.runs import Waveform
+from swashlab.models.runs import Waveform, bdf_max_order
 
 __all__ = [
     "AMPLITUDE_RATIOS",
@@ -125,11 +131,18 @@ class Verification:
     """Every check of one design on the nonlinear rig."""
 
     amplitude_m: float
+    """Pilot amplitude the study names for its large-signal checks [m]."""
     linear_bandwidth_hz: float
+    """The linear loop's -3 dB bandwidth of the rotor output, the small-signal reference."""
     linear_peak_db: float
+    """The linear loop's resonance peak of the rotor output [dB]."""
     responses: tuple[LargeSignal, ...]
+    """Large-signal frequency responses, one per pilot amplitude (``AMPLITUDE_RATIOS`` order:
+    the study's amplitude first)."""
     checks: tuple[Check, ...]
+    """The verdicts, one per check, in the order they ran."""
     seconds: float = math.nan
+    """Wall time of the whole verification [s]."""
 
     @property
     def large_signal_bandwidth_hz(self) -> float:
@@ -150,11 +163,84 @@ class Verification:
         }
 
 
-def _rigs(design: Design, rig_params: RigParameters) -> tuple[Rig, Rig]:
+class _Loop:
+    """The design's closed linear loop, built and decomposed once per verification: its state
+    space, its modes, the residues of each channel and each settle already computed."""
+
+    def __init__(self, design: Design) -> None:
+        self.ss = design.state_space()
+        self.modal = ModalStack(np.asarray(self.ss.A, float)[None])
+        self.lam = self.modal.lam[0]
+        self._names = {s.name for s in self.ss.outputs}
+        self._channels: dict[tuple[str, str], tuple | None] = {}
+        self.settles: dict[tuple, float] = {}
+
+    def _channel(self, output: str, input_name: str) -> tuple | None:
+        key = (output, input_name)
+        if key not in self._channels:
+            value = None
+            if output in self._names:
+                _, b, c, d = self.ss.channel(output, input_name)
+                b1, c1 = np.asarray(b, float)[None], np.asarray(c, float)[None]
+                value = (self.modal.residues(b1, c1)[0], b1, c1, d)
+            self._channels[key] = value
+        return self._channels[key]
+
+    def residues(self, output: str, input_name: str) -> tuple[np.ndarray, float] | None:
+        """(residues r_k, feedthrough d) of ``input_name`` -> ``output``; None if no such
+        output."""
+        channel = self._channel(output, input_name)
+        return None if channel is None else (channel[0], channel[3])
+
+    def gain(self, output: str, input_name: str, f_hz: np.ndarray) -> np.ndarray:
+        """|G(j2πf)| of ``input_name`` -> ``output`` on the modal core (direct solves where
+        it is ill-conditioned)."""
+        r, b1, c1, d = self._channel(output, input_name)
+        w = 2 * np.pi * np.asarray(f_hz, float)[None]
+        return np.abs(self.modal.response(r[None], b1, c1, np.array([d], float), w)[0])
+
+
+@dataclass(frozen=True)
+class _Linear:
+    """What the checks need of the linear loop (the same functions as ``evaluate``'s, on one
+    state space: the full evaluation's margins, step metrics and load band are not needed)."""
+
+    stable: bool
+    poles: np.ndarray
+    bandwidth_hz: float
+    dc_gain: float
+    peak_db: float
+    sine: Usage | None
+    step: Usage | None
+
+
+def _linear(design: Design, loop: _Loop, amplitude_m: float) -> _Linear:
+    ss = loop.ss
+    poles = metrics.poles(ss.A).values
+    if not metrics.is_stable(ss.A):
+        return _Linear(False, poles, math.nan, math.nan, math.nan, None, None)
+    a, b, c, d = ss.channel(design.rotor_output, "x_i")
+    f_lin = metrics.bandwidth_hz(a, b, c, d)
+    sine = sine_usage(ss, amplitude_m, f_lin) if math.isfinite(f_lin) else None
+    return _Linear(
+        True,
+        poles,
+        f_lin,
+        metrics.dc_gain(a, b, c, d),
+        metrics.resonant_peak(a, b, c, d).magnitude_db,
+        sine,
+        step_usage(ss, amplitude_m),
+    )
+
+
+def _rigs(design: Design, rig_params: RigParameters, poles: np.ndarray) -> tuple[Rig, Rig]:
+    """The one-FCA and three-FCA rigs of the design, integrated at the BDF order its closed
+    loop's modes allow (:func:`~swashlab.models.runs.bdf_max_order`)."""
     fca = controlled_system(design.kind, design.structure, hydraulics="nonlinear")
     extra = tuple(design.controller.vector())
-    three = Rig(design.params, rig_params, design.kind, fca, extra)
-    one = Rig(design.params, rig_params, design.kind, fca, extra, fca_names=("F",))
+    order = bdf_max_order(poles)
+    three = Rig(design.params, rig_params, design.kind, fca, extra, max_order=order)
+    one = Rig(design.params, rig_params, design.kind, fca, extra, ("F",), order)
     return one, three
 
 
@@ -166,7 +252,13 @@ def settle_time(poles: np.ndarray) -> float:
 
 
 def transient_settle(
-    design: Design, input_name: str, outputs: tuple[str, ...], freqs_hz, periods: int
+    design: Design,
+    input_name: str,
+    outputs: tuple[str, ...],
+    freqs_hz,
+    periods: int,
+    *,
+    loop: _Loop | None = None,
 ) -> float:
     """Transient to discard [s] before fitting ``periods`` whole cycles, from the linear loop.
 
@@ -178,17 +270,17 @@ def transient_settle(
     first t0 (10 ms steps, :data:`SETTLE_MIN_S`..:data:`SETTLE_MAX_S`) where the sum is below
     :data:`SETTLE_TOLERANCE` of the steady amplitude, for every output and frequency; the
     slowest-mode rule (:func:`settle_time`) waited 3 s for the main study's best design where
-    this needs about 0.5 s.
+    this needs about 0.5 s. ``loop``: the design's decomposition, when the caller has one.
     """
-    ss = design.state_space()
-    modal = ModalStack(np.asarray(ss.A, float)[None])
-    lam = modal.lam[0]
+    loop = loop if loop is not None else _Loop(design)
+    lam = loop.lam
     t0 = np.arange(SETTLE_MIN_S, SETTLE_MAX_S + 1e-9, 0.01)
     worst = SETTLE_MIN_S
-    names = {s.name for s in ss.outputs}
-    for output in (o for o in outputs if o in names):
-        _, b, c, d = ss.channel(output, input_name)
-        r = modal.residues(np.asarray(b, float)[None], np.asarray(c, float)[None])[0]
+    for output in outputs:
+        channel = loop.residues(output, input_name)
+        if channel is None:
+            continue
+        r, d = channel
         for f in freqs_hz:
             w = 2 * np.pi * f
             steady = abs(d + np.sum(r / (1j * w - lam)))
@@ -329,7 +421,7 @@ def _shared_sine(
     )
 
 
-def _step(rig: Rig, design: Design, amplitude: float, ev) -> Check:
+def _step(rig: Rig, design: Design, amplitude: float, step: Usage | None) -> Check:
     result = rig.run(
         1.0, {"F.x_i": Waveform(step=amplitude, step_time=STEP_TIME_S, step_rate=STEP_RATE)}
     )
@@ -338,10 +430,10 @@ def _step(rig: Rig, design: Design, amplitude: float, ev) -> Check:
     usage = usage_peaks(result, rig, names=("F",))
     numbers = _usage_numbers(usage)
     linear = {}
-    if ev.step_usage is not None:
+    if step is not None:
         linear = {
-            "peak_spool_opening_mm": ev.step_usage.peaks.get("x_v", math.nan) * 1e3,
-            "peak_flow_demand_l_per_min": ev.step_usage.peak_flow_l_per_min,
+            "peak_spool_opening_mm": step.peaks.get("x_v", math.nan) * 1e3,
+            "peak_flow_demand_l_per_min": step.peak_flow_l_per_min,
         }
     over = usage.peak_spool_opening_m >= 0.999 * design.params.valve_max_opening
     verdict = (
@@ -356,16 +448,17 @@ def _step(rig: Rig, design: Design, amplitude: float, ev) -> Check:
     return Check("step", True, passed, verdict, numbers, linear)
 
 
-def _load(rig: Rig, design: Design, f_hz: float, settle: float | Settle) -> Check:
+def _load(rig: Rig, design: Design, f_hz: float, settle: Settle) -> Check:
     periods = 4
     waves = {"F.F_ext": Waveform(-5e3, -1e3, f_hz)}
+    loop = settle._loop()
     result, settle = _settled_run(rig, settle, f_hz, periods, waves, ("F",))
     if not result.ok:
         return Check(
             "load", False, False, f"under the 5 kN static load, simulation failed: {result.reason}"
         )
     h = response(result.time, result["F.x_p"], result.inputs["F.F_ext"], f_hz, settle_s=settle)
-    stiffness = load_metrics(design, frequencies_hz=(f_hz,))
+    stiffness = load_metrics(design, frequencies_hz=(f_hz,), ss=loop.ss)
     linear_compliance = 1.0 / stiffness.at_hz[f_hz]
     compliance = abs(h) * 1e9  # m/N -> µm/kN
     linear = linear_compliance * 1e9
@@ -393,8 +486,8 @@ def _load(rig: Rig, design: Design, f_hz: float, settle: float | Settle) -> Chec
     return Check("load", True, passed, verdict, numbers, linear_numbers)
 
 
-def _linear_gains(design: Design, output: str, dc: float, freqs) -> tuple[float, ...]:
-    a, b, c, d = design.state_space().channel(output, "x_i")
+def _linear_gains(loop: _Loop, output: str, dc: float, freqs) -> tuple[float, ...]:
+    a, b, c, d = loop.ss.channel(output, "x_i")
     eye = np.eye(a.shape[0])
     return tuple(
         float(
@@ -442,22 +535,32 @@ class Settle:
     outputs: tuple[str, ...]
     periods: int
     fallback_s: float
+    loop: _Loop | None = field(default=None, repr=False, compare=False)
+    """The design's decomposition (one per verification; the settle of each frequency is then
+    computed once for every amplitude)."""
+
+    def _loop(self) -> _Loop:
+        return self.loop if self.loop is not None else _Loop(self.design)
 
     def __call__(self, f_hz: float) -> float:
-        linear = transient_settle(self.design, self.input_name, self.outputs, (f_hz,), self.periods)
-        return min(linear, self.fallback_s)
+        loop = self._loop()
+        key = (self.input_name, self.outputs, self.periods, float(f_hz))
+        if key not in loop.settles:
+            loop.settles[key] = transient_settle(
+                self.design, self.input_name, self.outputs, (f_hz,), self.periods, loop=loop
+            )
+        return min(loop.settles[key], self.fallback_s)
 
     def linear_spool_m(self, waves: dict[str, Waveform]) -> float:
         """The linear loop's peak spool opening [m] for the largest of ``waves`` on the
         settle's input (``|offset·G(0)| + |amplitude·G(jω)|``): a run that will saturate is
         given the fallback at once instead of after a wasted short run."""
-        a, b, c, d = self.design.state_space().channel("x_v", self.input_name)
+        loop = self._loop()
         peak = 0.0
         for name, wave in waves.items():
             if name.rsplit(".", 1)[-1] != self.input_name:
                 continue
-            f = np.array([0.0, wave.frequency_hz])
-            g = np.abs(frequency_response(a, b, c, d, f))
+            g = loop.gain("x_v", self.input_name, np.array([0.0, wave.frequency_hz]))
             peak = max(peak, abs(wave.offset) * g[0] + abs(wave.amplitude) * g[1])
         return float(peak)
 
@@ -499,16 +602,16 @@ def verify_design(
     """
     started = time.perf_counter()
     rig_params = rig_params or RigParameters.thesis()
-    ev = evaluate(design, usage_amplitude_m=amplitude_m)
+    loop = _Loop(design)
+    ev = _linear(design, loop, amplitude_m)
     output = design.rotor_output
     if not ev.stable:
         check = Check("linear", True, False, "the linear loop is unstable; nothing to verify")
         return Verification(amplitude_m, math.nan, math.nan, (), (check,))
-    channel = ev.channels[output]
-    f_lin, dc = channel.bandwidth_hz, channel.dc_gain
-    one, three = _rigs(design, rig_params)
-    fallback = settle_time(ev.poles.values)
-    settle = Settle(design, "x_i", USAGE_OUTPUTS, SWEEP_PERIODS, fallback)
+    f_lin, dc = ev.bandwidth_hz, ev.dc_gain
+    one, three = _rigs(design, rig_params, ev.poles)
+    fallback = settle_time(ev.poles)
+    settle = Settle(design, "x_i", USAGE_OUTPUTS, SWEEP_PERIODS, fallback, loop)
     ratios = AMPLITUDE_RATIOS[:1] if quick else AMPLITUDE_RATIOS
     progress.note(
         f"verify: linear {output} bandwidth {f_lin:.4g} Hz; sine sweeps at "
@@ -529,7 +632,7 @@ def verify_design(
         for ratio in ratios
     )
     responses = tuple(
-        dataclasses.replace(r, linear_gains_db=_linear_gains(design, output, dc, r.frequencies_hz))
+        dataclasses.replace(r, linear_gains_db=_linear_gains(loop, output, dc, r.frequencies_hz))
         for r in sweeps
     )
     checks: list[Check] = []
@@ -547,20 +650,20 @@ def verify_design(
         checked(lambda: Check("bandwidth", False, False, f"simulation failed: {big.reason}"))
     else:
         checked(lambda: _bandwidth_check(big, amplitude_m, f_lin, big.linear_peak_db))
-    per_fca = ev.sine_usage.peak_flow_l_per_min if ev.sine_usage else math.nan
-    shared = Settle(design, "x_i", USAGE_OUTPUTS, 4, fallback)
+    per_fca = ev.sine.peak_flow_l_per_min if ev.sine else math.nan
+    shared = Settle(design, "x_i", USAGE_OUTPUTS, 4, fallback, loop)
     for name, pattern in (("collective", (1, 1, 1)), ("cyclic", (0, 1, -1))):
         checked(
             lambda name=name, pattern=pattern: _shared_sine(
                 name, three, pattern, amplitude_m, f_lin, shared, per_fca
             )
         )
-    checked(lambda: _step(one, design, amplitude_m, ev))
-    checked(lambda: _load(one, design, f_lin, Settle(design, "F_ext", ("x_p",), 4, fallback)))
+    checked(lambda: _step(one, design, amplitude_m, ev.step))
+    checked(lambda: _load(one, design, f_lin, Settle(design, "F_ext", ("x_p",), 4, fallback, loop)))
     return Verification(
         amplitude_m,
         f_lin,
-        channel.peak_db,
+        ev.peak_db,
         responses,
         tuple(checks),
         time.perf_counter() - started,
@@ -587,19 +690,19 @@ def accept_design(
     A failed simulation rejects the candidate with its reason.
     """
     rig_params = rig_params or RigParameters.thesis()
-    ev = evaluate(design, usage_amplitude_m=amplitude_m)
+    loop = _Loop(design)
+    ev = _linear(design, loop, amplitude_m)
     rows: list[dict] = []
     if not ev.stable:
         rows.append(_row("linear", math.nan, None, False, "the linear loop is unstable"))
         return {"passed": False, "checks": rows}
-    channel = ev.channels[design.rotor_output]
-    f_lin = channel.bandwidth_hz
-    one, three = _rigs(design, rig_params)
-    fallback = settle_time(ev.poles.values)
-    settle = Settle(design, "x_i", USAGE_OUTPUTS, SWEEP_PERIODS, fallback)
+    f_lin = ev.bandwidth_hz
+    one, three = _rigs(design, rig_params, ev.poles)
+    fallback = settle_time(ev.poles)
+    settle = Settle(design, "x_i", USAGE_OUTPUTS, SWEEP_PERIODS, fallback, loop)
     if bandwidth_ratio_min is not None:
         big = large_signal(
-            one, design.rotor_output, amplitude_m, f_lin, channel.dc_gain, settle,
+            one, design.rotor_output, amplitude_m, f_lin, ev.dc_gain, settle,
             SMALL_SWEEP_RATIOS,
         )  # fmt: skip
         if big.reason:
@@ -621,8 +724,8 @@ def accept_design(
                 )
             )
     if supply_pressure_min_pa is not None:
-        per_fca = ev.sine_usage.peak_flow_l_per_min if ev.sine_usage else math.nan
-        shared = Settle(design, "x_i", USAGE_OUTPUTS, 4, fallback)
+        per_fca = ev.sine.peak_flow_l_per_min if ev.sine else math.nan
+        shared = Settle(design, "x_i", USAGE_OUTPUTS, 4, fallback, loop)
         check = _shared_sine("collective", three, (1, 1, 1), amplitude_m, f_lin, shared, per_fca)
         if not check.ok:
             rows.append(_row("collective_supply_pressure_mpa", math.nan,

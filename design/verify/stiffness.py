@@ -25,6 +25,7 @@ from swashlab.design.analysis.load import (
 )
 from swashlab.design.analysis.metrics import frequency_response
 from swashlab.models.errors import BadInput
+from swashlab.models.linear import StateSpaceData
 
 __all__ = ["DEFAULT_BAND_HZ", "Stiffness", "dynamic_stiffness", "load_metrics"]
 
@@ -32,9 +33,13 @@ DEFAULT_BAND_HZ = LOAD_BAND_HZ
 """The band of the minimum: the pilot's and the rotor's frequencies (thesis 3.1.4.2, 4.4)."""
 
 
-def dynamic_stiffness(design: Design, frequency_hz, output: str = "x_p") -> np.ndarray:
-    """|F_ext / output|(j2πf) [N/m] of the closed loop, pilot at rest."""
-    a, b, c, d = design.state_space().channel(output, "F_ext")
+def dynamic_stiffness(
+    design: Design, frequency_hz, output: str = "x_p", *, ss: StateSpaceData | None = None
+) -> np.ndarray:
+    """|F_ext / output|(j2πf) [N/m] of the closed loop, pilot at rest (``ss``: the design's
+    state space, when the caller has it)."""
+    ss = ss if ss is not None else design.state_space()
+    a, b, c, d = ss.channel(output, "F_ext")
     g = frequency_response(a, b, c, d, np.asarray(frequency_hz, float))
     with np.errstate(divide="ignore"):
         return 1.0 / np.abs(g)
@@ -56,22 +61,25 @@ def load_metrics(
     band_hz: tuple[float, float] = DEFAULT_BAND_HZ,
     frequencies_hz: tuple[float, ...] = (),
     points: int = LOAD_POINTS,
+    ss: StateSpaceData | None = None,
 ) -> Stiffness:
-    """The design's load metrics (see the module docstring)."""
+    """The design's load metrics (see the module docstring); ``ss``: the design's state space,
+    when the caller has it."""
+    ss = ss if ss is not None else design.state_space()
     low, high = band_hz
     if not (0 < low < high and math.isfinite(high)):
         raise BadInput(f"band: expected 0 < low < high, got {band_hz}")
     # the band minimum on the modal core, decomposed once (~11x faster than a solve per call)
-    k_min, f_min = band_minimum(
-        stiffness_function(design.state_space(), "x_p"), 1, (float(low), float(high)), points
-    )
+    k_min, f_min = band_minimum(stiffness_function(ss, "x_p"), 1, (float(low), float(high)), points)
     k_min, f_min = float(k_min[0]), float(f_min[0])
     at = {
         float(fr): float(v)
-        for fr, v in zip(frequencies_hz, dynamic_stiffness(design, frequencies_hz), strict=True)
+        for fr, v in zip(
+            frequencies_hz, dynamic_stiffness(design, frequencies_hz, ss=ss), strict=True
+        )
     }
     rotor = {}
     if design.rotor_output != "x_p" and frequencies_hz:
-        values = 1.0 / dynamic_stiffness(design, frequencies_hz, design.rotor_output)
+        values = 1.0 / dynamic_stiffness(design, frequencies_hz, design.rotor_output, ss=ss)
         rotor = {float(fr): float(v) for fr, v in zip(frequencies_hz, values, strict=True)}
     return Stiffness(k_min, f_min, at, rotor)

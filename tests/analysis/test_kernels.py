@@ -185,3 +185,105 @@ def test_sweep_engine_with_every_kernel_off_agrees_to_1e_12() -> None:
             np.testing.assert_array_equal(new[key], ref[key], err_msg=key)
         else:
             np.testing.assert_allclose(new[key], ref[key], rtol=1e-12, atol=1e-14, err_msg=key)
+
+
+def _single_intervals(seed: int, n: int = 500):
+    """One interval per row (the bisection rounds' calls), rows drawn with repeats, tails too."""
+    rng, mu, c, x, b = _random(seed)
+    rows = rng.integers(0, x.shape[0], size=n)
+    col = rng.integers(0, x.shape[1], size=n)
+    a1, b1 = x[rows, col][:, None], b[rows, col][:, None]
+    return rng, mu, c, rows, a1, b1
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_single_interval_certificates_are_bit_identical(seed: int) -> None:
+    """M = 1 (the rounds): the row-tiled certificates equal the numpy certificates."""
+    rng, mu, c, rows, a1, b1 = _single_intervals(seed)
+    assert np.isinf(b1).any()
+    K, absc = mu.shape[0], np.abs(c)
+    d2 = rng.random(K)
+    F = [kernels.eval_points(v, mu, c, d2, rows=rows) for v in (a1, np.where(np.isinf(b1), a1, b1))]
+    ends = (a1, b1, *F[0], *F[1])
+    model = batch_metrics._Model(mu, c, absc, d2)
+    L2, zero_dc = d2 * rng.uniform(0.3, 0.7, K), rng.random(K) < 0.1
+    x_peak_max = np.full(K, np.inf)
+    h = [modal._h_rows(v, mu, c, d2, rows) for v in (a1, np.where(np.isinf(b1), a1, b1))]
+    h_ends = (a1, b1, h[0][0], h[1][0], h[0][1], h[1][1])
+    new_fm = batch_metrics._certify(ends, model, rows, L2, zero_dc, x_peak_max)
+    new_h = modal._certify(*h_ends, mu[rows], absc[rows], d2[rows])
+    with kernels.enabled(False):
+        ref_fm = batch_metrics._certify(ends, model, rows, L2, zero_dc, x_peak_max)
+        ref_h = modal._certify(*h_ends, mu[rows], absc[rows], d2[rows])
+    assert _equal(new_fm, ref_fm)
+    assert _equal(new_h, ref_h)
+    assert 0 < new_h[0].sum() < new_h[0].size  # both verdicts occur
+
+
+def _closed_loops(n: int = 400):
+    design = Design(
+        "3mass",
+        thesis(),
+        ControllerStructure(sca="PI", feedback_actuator="servo"),
+        ControllerParameters.default(sca_kp=1.0, sca_ki=10.0),
+    )
+    variables = ("layshaft_ratio", "sca_kp", "blade_mass", "blade_stiffness")
+    values = np.random.default_rng(21).uniform(
+        [0.05, 0.2, 5.0, 1e5], [0.35, 3.0, 16.0, 9e5], size=(n, 4)
+    )
+    ev = SweepEvaluator(design, variables, channels=("x_R",))
+    return ev, ev.matrices(values)
+
+
+def test_bisection_rounds_in_c_give_the_numpy_rounds_brackets(monkeypatch) -> None:
+    """The rounds in one C call (kernels.bisect_h/bisect_fm) against the numpy rounds, on the
+    same certificate kernels: phase margins, failures and channel metrics bit for bit."""
+    ev, m = _closed_loops()
+    stack = modal.ModalStack(m["A"])
+    ok = np.flatnonzero(stack.stable & stack.modal_ok)
+    g = 1.0 / (1.0 - m["d_cmd"][ok])
+    r_t = stack.residues(m["b_brk"], m["c_cmd"][:, None, :], ok)[:, 0, :] * (g**2)[:, None]
+    row = ev.rows["x_R"]
+    r_ch = stack.residues(m["b"], m["C"][:, row, :], ok)
+
+    def run():
+        pm = modal.phase_margins_from_t(stack.lam[ok], r_t, m["d_cmd"][ok] * g)
+        fm = batch_metrics.certified_fast_path(
+            stack.lam[ok], r_ch, m["d"][ok, row], batch_metrics.LEVEL_SQ_3DB
+        )
+        return pm, fm
+
+    calls: dict[str, list[int]] = {"h": [], "fm": []}
+    bisect_h, bisect_fm = kernels.bisect_h, kernels.bisect_fm
+
+    def counted(key, fn):
+        def call(*args):
+            calls[key].append(args[0].size)  # the intervals the grid left undecided
+            return fn(*args)
+
+        return call
+
+    monkeypatch.setattr(kernels, "bisect_h", counted("h", bisect_h))
+    monkeypatch.setattr(kernels, "bisect_fm", counted("fm", bisect_fm))
+    (pm, failed), (fm, fm_failed) = run()
+    assert len(calls["h"]) == len(calls["fm"]) == 1  # the compiled rounds ran, on intervals
+    assert calls["h"][0] > 100 and calls["fm"][0] > 100
+    monkeypatch.setattr(kernels, "bisect_h", lambda *args: None)
+    monkeypatch.setattr(kernels, "bisect_fm", lambda *args: None)
+    (pm_ref, failed_ref), (fm_ref, fm_failed_ref) = run()
+    assert np.array_equal(pm, pm_ref, equal_nan=True)
+    assert np.array_equal(failed, failed_ref) and np.array_equal(fm_failed, fm_failed_ref)
+    for key in fm_ref:
+        assert np.array_equal(fm[key], fm_ref[key], equal_nan=True), key
+    assert np.isfinite(pm).sum() > 300 and fm["has_peak"].sum() > 100
+
+
+def test_growing_capacity_retries_only_on_overflow() -> None:
+    seen = []
+
+    def attempt(cap: int):
+        seen.append(cap)
+        return (3, None) if cap < 100 else (0, cap)
+
+    assert kernels._growing(attempt, 10) == 160 and seen == [10, 40, 160]
+    assert kernels._growing(lambda cap: (4, cap), 10) is None  # out of memory: numpy path

@@ -5,7 +5,14 @@ import numpy as np
 
 from swashlab.models import nonlinear_model, simulate, thesis
 from swashlab.models.bench import BENCH_SINE_TESTS
-from swashlab.models.runs import Waveform, evaluate_into, output_map, run, start_state
+from swashlab.models.runs import (
+    Waveform,
+    equilibrium,
+    evaluate_into,
+    output_map,
+    run,
+    start_state,
+)
 from swashlab.models.simulation import InputSignal
 from swashlab.models.system import Signal, SymbolicSystem
 
@@ -104,3 +111,23 @@ def test_a_run_that_fails_is_a_result_with_its_reason():
     calm = run(system, [], 0.5, {"u": Waveform(offset=1.0)}, guess=np.array([0.5]), samples=10)
     assert calm.ok, calm.reason
     np.testing.assert_allclose(calm["y"], np.ones(11), rtol=0, atol=1e-9)
+
+
+def test_an_equilibrium_asked_again_is_the_same_numbers_and_a_copy():
+    # the sine tests of one rig all start from rest: the second answer is the first's, and the
+    # caller may write into what it gets
+    params, system = thesis(), nonlinear_model("3mass")
+    p = np.asarray(params.vector())
+    guess = start_state(system, p, params.supply_pressure, params.tank_pressure)
+    u = np.array([0.0, -5e3, 0.0])
+    first, reason = equilibrium(system, p, u, guess)
+    assert reason == ""
+    f, _ = system.functions()
+    assert np.abs(np.array(f(first, u, p))).max() <= 1e-6  # a steady state
+    kept = first.copy()
+    first[:] = np.nan
+    again, _ = equilibrium(system, p, u, guess)
+    assert np.array_equal(again, kept)
+    # another load is another equilibrium: the piston gives way under 2 kN more
+    other, _ = equilibrium(system, p, np.array([0.0, -7e3, 0.0]), guess)
+    assert not np.array_equal(other, kept)

@@ -342,6 +342,33 @@ def test_failure_leaves_no_report_and_no_temp_folder(records, written, tmp_path,
     assert [p.name for p in old.parent.iterdir()] == ["report"]
 
 
+def test_the_verification_in_a_forked_child_gives_the_report_of_one_process(
+    records, tmp_path, monkeypatch
+):
+    """The nonlinear verification (and its figure) runs in a forked child while the rest is
+    drawn; the files are the ones a single process writes, byte for byte (the time masked)."""
+    from swashlab.design import forking
+
+    order = [records["tpe"]]
+    forks = []
+    fork = forking.Pending._fork
+    monkeypatch.setattr(forking.Pending, "_fork", lambda self: forks.append(1) or fork(self))
+    monkeypatch.setenv(forking.FORK_ENV, "1")  # forced, whatever the load
+    forked = write_report(order, tmp_path / "forked")
+    assert forks == ([1] if forking.can_fork() else [])
+    monkeypatch.setenv(forking.FORK_ENV, "0")
+    serial = write_report(order, tmp_path / "serial")
+    assert len(forks) <= 1
+    stamp = re.compile(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00")
+    names = sorted(p.name for p in serial.iterdir())
+    assert "verification.png" in names and names == sorted(p.name for p in forked.iterdir())
+    for name in names:
+        a, b = ((folder / name).read_bytes() for folder in (forked, serial))
+        if name.endswith((".md", ".html", ".json")):
+            a, b = (stamp.sub("T", x.decode()) for x in (a, b))
+        assert a == b, name
+
+
 def test_refuses_to_replace_a_folder_that_is_not_a_report(records, tmp_path):
     keep = tmp_path / "data"
     keep.mkdir()

@@ -168,7 +168,7 @@ def _closed_port() -> int:
     ],
 )
 def test_a_scheduler_that_does_not_answer_is_one_line_and_writes_nothing(
-    tmp_path, address, problem
+    tmp_path, address, problem, monkeypatch
 ):
     address = address.replace("CLOSED", str(_closed_port()))  # here: test ids equal on every worker
     path = write(tmp_path, sweep_text(samples=64))
@@ -183,10 +183,14 @@ def test_a_scheduler_that_does_not_answer_is_one_line_and_writes_nothing(
     assert len(lines) == 1 and address in lines[0] and problem in lines[0], lines
     assert not (tmp_path / "results").exists()
     assert not proc.stdout
-    # the refusal itself, past the interpreter's start (~15 s alone on this loaded machine)
+    # the refusal itself, past the interpreter's start (~15 s alone on this loaded machine); the
+    # process above waited the real 10 s, here a 2 s wait is enough to be refused the same way
+    from swashlab.design.robustness.sweep import cluster as cluster_module
+
+    monkeypatch.setattr(cluster_module, "CONNECT_SECONDS", 2)
     sweep = load_sweep(path)
     started = time.monotonic()
-    with pytest.raises(BadInput, match=problem):
+    with pytest.raises(BadInput, match=problem.replace("within 10 s", "within 2 s")):
         run_sweep(sweep, progress=False, dask=address)
     assert time.monotonic() - started < 30
     assert not (tmp_path / "results").exists()

@@ -84,12 +84,10 @@ def check(folder: Path, storage: str, runs: list[dict], reference: Path) -> None
 
 
 @pytest.fixture(scope="module")
-def uninterrupted(tmp_path_factory) -> Path:
-    """The study run to its end without a kill (journal file): the reference's folder."""
-    folder = tmp_path_factory.mktemp("uninterrupted")
-    (run,) = drive([[str(write_study(folder, trials=BUDGET)), 0, "after"]])
-    assert run["end"] == "exit 0", run
-    return folder
+def uninterrupted(uninterrupted_study) -> Path:
+    """The study run to its end without a kill (journal file, tests/study/conftest.py; the
+    same file and budget): the reference's folder."""
+    return uninterrupted_study
 
 
 @pytest.mark.parametrize(("backend", "kills"), [("journal", 20), ("postgresql", 20)])

@@ -117,11 +117,9 @@ def finish(proc: subprocess.Popen, timeout: float = 900) -> str:
 
 
 @pytest.fixture(scope="module")
-def one_worker(tmp_path_factory):
-    """The study run by one process: the reference record."""
-    folder = tmp_path_factory.mktemp("one")
-    finish(swashlab("study", "run", str(write_study(folder)), "--no-progress"))
-    return load_result(folder / "results"), trials_of(folder)
+def one_worker(uninterrupted_study):
+    """The study run by one process (tests/study/conftest.py): the reference record, trials."""
+    return load_result(uninterrupted_study / "results"), trials_of(uninterrupted_study)
 
 
 def searched(trials) -> list:
@@ -261,7 +259,7 @@ def test_repeated_kills_and_resumes_end_in_the_uninterrupted_run(tmp_path, one_w
             ),
             every=0.02,
         )
-        time.sleep(rng.uniform(0.0, 1.0))
+        time.sleep(rng.uniform(0.0, 0.25))  # short: on a tmpfs a run writes ~40 trials/s
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGKILL)
             killed += 1

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from swashlab.design.analysis.evaluation import evaluate
 from swashlab.design.study.run import design_from_dict
 from swashlab.design.verify import nonlinear as nl
 from swashlab.models.extraction import fundamental
@@ -18,7 +19,7 @@ DESIGN = design_from_dict(BEST["design"])
 
 @pytest.mark.parametrize("ratio", [0.25, 1.0, 1.5])
 def test_after_the_settle_the_fit_of_the_linear_loop_is_within_the_tolerance(ratio):
-    ev = nl.evaluate(DESIGN)
+    ev = evaluate(DESIGN)
     f = ratio * ev.channels["x_R"].bandwidth_hz
     settle = nl.transient_settle(DESIGN, "x_i", ("x_R",), (f,), 3)
     # the slowest-mode rule waits 3 s (a 0.39 1/s SCA-integrator mode); its residue is tiny
@@ -38,9 +39,9 @@ def test_after_the_settle_the_fit_of_the_linear_loop_is_within_the_tolerance(rat
 
 
 def test_a_linear_point_agrees_with_the_three_second_rule_and_a_saturated_one_falls_back():
-    ev = nl.evaluate(DESIGN)
+    ev = evaluate(DESIGN)
     channel = ev.channels["x_R"]
-    one, _ = nl._rigs(DESIGN, RigParameters.thesis())
+    one, _ = nl._rigs(DESIGN, RigParameters.thesis(), ev.poles.values)
     settle = nl.Settle(DESIGN, "x_i", nl.USAGE_OUTPUTS, nl.SWEEP_PERIODS, 3.0)
     for ratio, saturates in ((0.85, False), (1.2, True)):
         f = ratio * channel.bandwidth_hz

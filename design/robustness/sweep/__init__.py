@@ -7,19 +7,20 @@ to ``samples.parquet`` (one row group per chunk) and writes ``summary.json`` / `
 (stable fraction, yield against the study's constraints, worst cases, percentiles, the nominal
 sample) and plots, all atomically.
 
-Two engines: ``"batch"`` is :class:`~swashlab.design.analysis.batch.BatchEvaluator` as it is;
-``"fast"`` (default, about five times faster) is :class:`SweepEvaluator`, which computes only
-what a sweep reports, shares one eigen-decomposition of the closed loop per sample between the
-rotor channel's metrics (the certified modal algorithm of
+Two engines: ``"fast"`` (default) is :class:`SweepEvaluator` (:mod:`swashlab.design.analysis.fast`),
+which computes only what a sweep reports, shares one eigen-decomposition of the closed loop per
+sample between the rotor channel's metrics (the certified modal algorithm of
 :mod:`swashlab.design.analysis.batch_metrics`, so identical numbers), the usage amplitudes and the
-phase margin, and builds the matrices with compiled C (:mod:`swashlab.design.analysis.compiled`).
+phase margin, and builds the matrices with one compiled C function per model structure
+(:mod:`swashlab.design.analysis.compiled`); ``"batch"`` is
+:class:`~swashlab.design.analysis.batch.BatchEvaluator`, every contract key on the same engine.
 They agree to 1e-9 (tests); both bracket every gain crossover of the phase margin with certified
 bounds and match :func:`~swashlab.design.analysis.evaluation.evaluate`.
 
 The modules, one job each: :mod:`.schema` (the file's tables), :mod:`.resolve` (design and
 ranges from study, gain table, inline values and ``--set``), :mod:`.spec` (:class:`Sweep`,
-:func:`load_sweep`), :mod:`.sampling`, :mod:`.channels` and :mod:`.evaluator` (the fast
-engine), :mod:`.engine` (either engine behind one call), :mod:`.constraints` (yield on
+:func:`load_sweep`), :mod:`.sampling`, :mod:`.channels`, :mod:`.engine` (either engine behind
+one call; the fast one is :mod:`swashlab.design.analysis.fast`), :mod:`.constraints` (yield on
 arrays), :mod:`.accumulate` (Parquet streaming), :mod:`.run` (:func:`run_sweep`),
 :mod:`.summary` (JSON/Markdown records) and :mod:`.plots`.
 
@@ -87,7 +88,7 @@ __getattr__, __dir__ = lazy_exports(
     {
         "Engine": "swashlab.design.robustness.sweep.engine",
         "metric_columns": "swashlab.design.robustness.sweep.engine",
-        "SweepEvaluator": "swashlab.design.robustness.sweep.evaluator",
+        "SweepEvaluator": "swashlab.design.analysis.fast",
         "DEFAULT_HEATMAP": "swashlab.design.robustness.sweep.plots",
         "HISTOGRAMS": "swashlab.design.robustness.sweep.plots",
         "check_heatmap": "swashlab.design.robustness.sweep.plots",

@@ -1,7 +1,8 @@
 """One call for either evaluator: sample values in, the sweep's metric columns out.
 
-``"fast"`` is :class:`~.evaluator.SweepEvaluator`; ``"batch"`` is
-:class:`~swashlab.design.analysis.batch.BatchEvaluator` as it is (slower, the same numbers).
+``"fast"`` is :class:`~swashlab.design.analysis.fast.SweepEvaluator`; ``"batch"`` is
+:class:`~swashlab.design.analysis.batch.BatchEvaluator` (every contract key on the same engine:
+slower, the same numbers).
 """
 
 from __future__ import annotations
@@ -11,8 +12,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from swashlab.design.analysis.fast import SweepEvaluator
 from swashlab.design.analysis.registry import REGISTRY
-from swashlab.design.robustness.sweep.evaluator import SweepEvaluator
 from swashlab.design.study.validation import unknown_choice
 from swashlab.models.errors import BadInput
 
@@ -72,7 +73,8 @@ class Engine:
             self.batch = BatchEvaluator(
                 d.kind, d.structure, d.params, d.controller, sweep.variables
             )
-            self.compiled, self.reason = False, "BatchEvaluator: interpreted Function.map"
+            self.compiled = self.batch.fast.compiled
+            self.reason = self.batch.fast.function.reason
         else:
             raise BadInput(f"engine: {unknown_choice(engine, ('fast', 'batch'))}")
         self.columns = list(metric_columns(sweep))
