@@ -77,8 +77,8 @@ def test_g_neg_matches_numpy_complex_division_and_sum() -> None:
         assert np.array_equal(kernels.g_neg(lk, lam, r, D), ref)
 
 
-def test_sweep_engine_and_batch_metrics_unchanged_bit_for_bit() -> None:
-    """Real 3-mass closed loops: every metric of the fast engine equal with and without."""
+def _sweep_case(seed: int, n: int) -> tuple[SweepEvaluator, np.ndarray]:
+    """The fast engine on real 3-mass PI loops and ``n`` random samples of four parameters."""
     design = Design(
         "3mass",
         thesis(),
@@ -86,9 +86,15 @@ def test_sweep_engine_and_batch_metrics_unchanged_bit_for_bit() -> None:
         ControllerParameters.default(sca_kp=1.0, sca_ki=10.0),
     )
     variables = ("layshaft_ratio", "sca_kp", "blade_mass", "blade_stiffness")
-    rng = np.random.default_rng(7)
-    values = rng.uniform([0.08, 0.3, 6.0, 2e5], [0.3, 2.5, 14.0, 8e5], size=(300, 4))
-    ev = SweepEvaluator(design, variables, channels=("x_p", "x_R"), phase=("x_R",))
+    values = np.random.default_rng(seed).uniform(
+        [0.08, 0.3, 6.0, 2e5], [0.3, 2.5, 14.0, 8e5], size=(n, 4)
+    )
+    return SweepEvaluator(design, variables, channels=("x_p", "x_R"), phase=("x_R",)), values
+
+
+def test_sweep_engine_and_batch_metrics_unchanged_bit_for_bit() -> None:
+    """Real 3-mass closed loops: every metric of the fast engine equal with and without."""
+    ev, values = _sweep_case(7, 300)
     new = ev.evaluate(values)
     m = ev.matrices(values)
     row = ev.rows["x_R"]
@@ -165,17 +171,7 @@ def test_modal_inverse_and_residues_agree_with_numpy_to_rounding() -> None:
 
 def test_sweep_engine_with_every_kernel_off_agrees_to_1e_12() -> None:
     """With numpy's inverse too (no compiler), the engine's numbers move by rounding only."""
-    design = Design(
-        "3mass",
-        thesis(),
-        ControllerStructure(sca="PI", feedback_actuator="servo"),
-        ControllerParameters.default(sca_kp=1.0, sca_ki=10.0),
-    )
-    variables = ("layshaft_ratio", "sca_kp", "blade_mass", "blade_stiffness")
-    values = np.random.default_rng(12).uniform(
-        [0.08, 0.3, 6.0, 2e5], [0.3, 2.5, 14.0, 8e5], size=(200, 4)
-    )
-    ev = SweepEvaluator(design, variables, channels=("x_p", "x_R"), phase=("x_R",))
+    ev, values = _sweep_case(12, 200)
     new = ev.evaluate(values)
     with kernels.enabled(False):
         assert not kernels.modal_available()
