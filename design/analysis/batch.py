@@ -164,15 +164,14 @@ class BatchEvaluator(Evaluator):
         Unstable samples have nan metrics.
         """
         only = self.needs if keys is None else frozenset(keys)
+        stages = {"margins": margins, "usage": usage, "only": only}
         out = self.fast.evaluate(
             value_matrix(values, self.variables),
             chunk=chunk,
             usage_frequency_hz=usage_frequency_hz,
-            margins=margins,
-            usage=usage,
             usage_amplitude_m=usage_amplitude_m,
             phase_frequency_hz=phase_frequency_hz,
-            only=only,
+            **stages,
         )
         order = ["stable", "max_real_pole"]  # the order of the dict before the fast evaluator
         for output in self.outputs:

@@ -133,7 +133,8 @@ class Verification:
     amplitude_m: float
     """Pilot amplitude the study names for its large-signal checks [m]."""
     linear_bandwidth_hz: float
-    """The linear loop's -3 dB bandwidth of the rotor output, the small-signal reference."""
+    """The linear loop's -3 dB bandwidth of the rotor output [Hz]: the small-signal reference
+    the large-signal bandwidths are compared with."""
     linear_peak_db: float
     """The linear loop's resonance peak of the rotor output [dB]."""
     responses: tuple[LargeSignal, ...]
