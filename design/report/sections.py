@@ -75,8 +75,12 @@ def provenance_section(doc: Doc, records: Sequence[dict]) -> None:
             bool((r.get("provenance") or {}).get("quick")),
         )
         spends = getattr(OPTIMISERS.get(opt.get("method", "?")), "budget", ())
+        ran = ((r.get("optimizer_status") or {}).get("global_phase") or {}).get("method")
         parts = []
-        if "trials" in spends:
+        if ran == "sobol screen":  # what ran instead of the file's search trials
+            samples = r["optimizer_status"]["global_phase"].get("samples", "?")
+            parts.append(f"Sobol screen of {samples} designs, no search trials")
+        elif "trials" in spends:
             trials = opt.get("trials", "?")
             trials = min(opt.get("quick_trials", trials), trials) if quick else trials
             parts.append(f"{trials} trials")

@@ -93,6 +93,23 @@ def test_quick_nominal_run_screens_then_polishes_and_is_no_worse(extended):
     assert best["objectives"]["bandwidth_hz(x_R)"] >= 4.0666
 
 
+def test_the_reports_budget_names_the_screen_that_ran_not_the_files_trials(extended):
+    # The file asks for quick_trials = 384; the quick nominal run spent none of them (above).
+    from swashlab.design.report.document import Doc
+    from swashlab.design.report.sections import provenance_section
+
+    study, record = extended
+    doc = Doc()
+    provenance_section(doc, [record])
+    budget = next(line for line in doc.markdown().splitlines() if line.startswith("| budget |"))
+    starts = study.optimizer.start_budget(quick=True)
+    assert budget == (
+        f"| budget | quick (--quick): Sobol screen of 4096 designs, no search trials, "
+        f"{starts} starts |"
+    )
+    assert study.optimizer.trial_budget(quick=True) == 384
+
+
 def test_same_file_and_seed_give_the_same_result(tmp_path):
     small = {"quick_trials": 128, "quick_starts": 2}  # determinism needs no more starts
     first = run_study(_in(tmp_path / "a", "max-bandwidth.toml", optimizer=small), quick=True)
