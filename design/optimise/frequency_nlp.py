@@ -19,6 +19,7 @@ formulation's, in its order, so IPOPT sees the same problem.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from functools import cache
@@ -26,9 +27,10 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
+from swashlab.design.analysis.compiled import batch_function
 from swashlab.design.loop.architecture import controlled_linear_model
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
-from swashlab.models import PlantParameters
+from swashlab.models import PlantParameters, thesis
 from swashlab.models.errors import BadInput
 from swashlab.models.plants import PlantKind
 from swashlab.models.units import M3_PER_S_TO_L_PER_MIN
@@ -68,6 +70,20 @@ class MatrixFunction:
         self.shapes = [m.shape for m in mats]
         jacs = [ca.jacobian(ca.vec(m), z) for m in mats]
         self.function = ca.Function("fca_matrices", [z, p], [*mats, *jacs])
+        # the same outputs as one dense row of one input (z, p), compiled to C: converting the
+        # 16 outputs from DM cost ~9x the evaluation itself
+        zp = ca.SX.sym("zp", len(variables) + len(names))
+        parts = [
+            ca.densify(ca.vec(m)) for m in self.function(zp[: len(variables)], zp[len(variables) :])
+        ]
+        sizes = np.cumsum([0, *(part.numel() for part in parts)])
+        self._slices = [slice(a, b) for a, b in itertools.pairwise(sizes)]
+        flat = ca.Function("fca_matrices_rows", [zp], [ca.vertcat(*parts)])
+        check = np.r_[
+            model.parameter_vector(thesis(), ControllerParameters.default().vector())[self.index],
+            model.parameter_vector(thesis(), ControllerParameters.default().vector()),
+        ]
+        self.rows = batch_function(flat, check=check)
         self.outputs = [s.name for s in model.outputs]
         self.inputs = [s.name for s in model.inputs]
         self.broken_outputs = [s.name for s in broken.outputs]
@@ -80,12 +96,13 @@ class MatrixFunction:
 
     def __call__(self, z: np.ndarray, p: np.ndarray) -> tuple[list, list]:
         """([A, B, C, D, A_b, B_b, C_b, D_b], their derivatives shaped (n_z, rows, cols))."""
-        out = self.function(z, p)
-        mats = [np.array(m, float) for m in out[:8]]
-        ders = []
-        for (rows, cols), jac in zip(self.shapes, out[8:], strict=True):
-            j = np.array(jac, float).reshape(cols, rows, self.n_z)  # vec is column-major
-            ders.append(j.transpose(2, 1, 0))
+        y = self.rows(np.concatenate([np.ravel(z), np.ravel(p)])[None, :])[0]
+        vecs = [y[sl] for sl in self._slices]  # vec is column-major; the layouts of np.array(DM)
+        mats, ders = [], []
+        for (rows, cols), m, jac in zip(self.shapes, vecs[:8], vecs[8:], strict=True):
+            mats.append(np.ascontiguousarray(m.reshape(cols, rows).T))
+            j = np.ascontiguousarray(jac.reshape(self.n_z, rows * cols).T)
+            ders.append(j.reshape(cols, rows, self.n_z).transpose(2, 1, 0))
         return mats, ders
 
 
