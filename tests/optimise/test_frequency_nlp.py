@@ -96,6 +96,27 @@ def test_matrix_function_is_built_once_per_model_structure_and_variables():
     assert p1.fun is first
 
 
+def test_the_compiled_matrix_row_equals_casadis_function_bit_for_bit():
+    """The constraints read the matrices from one compiled row; CasADi's own function is the
+    reference, in values and in the arrays' layouts (so every later BLAS call is the same)."""
+    fun = matrix_function("3mass", STRUCTURE, VARIABLES)
+    assert fun.rows.compiled, fun.rows.reason
+    p0 = fun.parameter_vector(thesis(), ControllerParameters.default())
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        z = rng.uniform((0.01, 0.0, 0.1, 0.0, -0.2), (0.6, 5.0, 50.0, 3.0, 0.2))
+        p = p0 * rng.uniform(0.7, 1.3, p0.size)
+        mats, ders = fun(z, p)
+        out = fun.function(z, p)
+        for got, want in zip(mats, out[:8], strict=True):
+            want = np.array(want, float)
+            assert np.array_equal(got, want) and got.strides == want.strides
+        for (rows, cols), got, jac in zip(fun.shapes, ders, out[8:], strict=True):
+            want = np.array(jac, float).reshape(cols, rows, fun.n_z).transpose(2, 1, 0)
+            assert np.array_equal(got, want) and got.strides == want.strides
+        assert np.abs(ders[0]).max() > 0  # A depends on the design
+
+
 def test_a_starts_bandwidth_is_the_exact_evaluations_and_unstable_starts_are_skipped():
     """IPOPT's start reads only the exact bandwidth (not a whole ``evaluate``): the same number,
     bit for bit, and an unstable start is skipped before IPOPT runs."""
