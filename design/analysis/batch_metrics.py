@@ -392,10 +392,14 @@ def certified_fast_path(lam: _C, r: _C, D: _F, level_sq: float) -> tuple[dict[st
     # F(x) = D² + Σ c_k/(x − μ_k),  c_k = −2 λ_k r_k G(−λ_k),  μ_k = −λ_k². Keep one member of
     # each conjugate pair (weight 2), ordered so that modes with a magnitude peak (Re μ > 0,
     # i.e. ζ < 1/√2) come first, then the other kept ones, then padding (c = 0)
-    sel, valid, local_ok = pair_terms(lam)
+    terms = kernels.pair_terms(lam, lam, r)  # the indices and both gathers in one pass
+    if terms is None:
+        sel, valid, local_ok = pair_terms(lam)
+        lam_k = np.take_along_axis(lam, sel, axis=1)
+        r_k = np.take_along_axis(r, sel, axis=1)
+    else:
+        _, valid, local_ok, (lam_k, r_k) = terms
     m_loc = local_ok.shape[1]
-    lam_k = np.take_along_axis(lam, sel, axis=1)
-    r_k = np.take_along_axis(r, sel, axis=1)
     if kernels.available() and lam.shape[1] <= kernels.MAX_TERMS:  # bit-identical
         g_neg = kernels.g_neg(lam_k, lam, r, D)
     else:
@@ -412,40 +416,61 @@ def certified_fast_path(lam: _C, r: _C, D: _F, level_sq: float) -> tuple[dict[st
     x_peak_max = w_hi * w_hi
     u = np.linspace(0.0, 1.0, _COARSE_POINTS)
     coarse = w_lo[:, None] * (w_hi / w_lo)[:, None] ** u[None, :]
-    far = np.concatenate(
-        [w_lo[:, None] * _FAR_LOW[None, :], w_hi[:, None] * _FAR_HIGH[None, :]], axis=1
+    fused = kernels.fm_grid(
+        (model.mu, model.c, model.absc, model.d2, L2, zero_dc, x_peak_max, F0),
+        (local_ok, w_lo, w_hi, coarse, np.concatenate([_FAR_LOW, _FAR_HIGH]), _LOCAL_T),
+        _SLACK,
+        _TINY_REL,
     )
-    mur, mui = mu.real[:, :m_loc], mu.imag[:, :m_loc]
-    xloc = mur[:, :, None] + _LOCAL_T[None, None, :] * mui[:, :, None]
-    xloc = np.where(local_ok[:, :, None] & (xloc > 0.0), xloc, 0.0).reshape(K, -1)
-    x = np.concatenate([np.zeros((K, 1)), far**2, coarse**2, xloc], axis=1)
-    x.sort(axis=1)
+    if fused is None:
+        far = np.concatenate(
+            [w_lo[:, None] * _FAR_LOW[None, :], w_hi[:, None] * _FAR_HIGH[None, :]], axis=1
+        )
+        mur, mui = mu.real[:, :m_loc], mu.imag[:, :m_loc]
+        xloc = mur[:, :, None] + _LOCAL_T[None, None, :] * mui[:, :, None]
+        xloc = np.where(local_ok[:, :, None] & (xloc > 0.0), xloc, 0.0).reshape(K, -1)
+        x = np.concatenate([np.zeros((K, 1)), far**2, coarse**2, xloc], axis=1)
+        x.sort(axis=1)
 
-    Fg, F1g, F2g = _blocked(_eval_points, x, model.mu, model.c, model.d2)
-    Fg[:, 0] = F0  # F(0) from the modal DC gain (equal to rounding)
+        Fg, F1g, F2g = _blocked(_eval_points, x, model.mu, model.c, model.d2)
+        Fg[:, 0] = F0  # F(0) from the modal DC gain (equal to rounding)
 
-    # intervals [x_i, x_(i+1)], and the tail [x_last, ∞) where F = D², F' = F'' = 0
-    zcol = np.zeros((K, 1))
-    grid = (
-        x,
-        np.concatenate([x[:, 1:], np.full((K, 1), np.inf)], axis=1),
-        Fg,
-        F1g,
-        F2g,
-        np.concatenate([Fg[:, 1:], model.d2[:, None]], axis=1),
-        np.concatenate([F1g[:, 1:], zcol], axis=1),
-        np.concatenate([F2g[:, 1:], zcol], axis=1),
-    )
-    cross, peaks, failed = _certify_all(grid, model, L2, zero_dc, x_peak_max)
+        # intervals [x_i, x_(i+1)], and the tail [x_last, ∞) where F = D², F' = F'' = 0
+        zcol = np.zeros((K, 1))
+        grid = (
+            x,
+            np.concatenate([x[:, 1:], np.full((K, 1), np.inf)], axis=1),
+            Fg,
+            F1g,
+            F2g,
+            np.concatenate([Fg[:, 1:], model.d2[:, None]], axis=1),
+            np.concatenate([F1g[:, 1:], zcol], axis=1),
+            np.concatenate([F2g[:, 1:], zcol], axis=1),
+        )
+        certified = _certify_grid(grid, model, L2, zero_dc, x_peak_max)
+    else:
+        p_lo, grid_cross, grid_peaks, grid_upper, undecided = fused
+        certified = (
+            p_lo,
+            _Intervals(*grid_cross),
+            _Intervals(*grid_peaks),
+            grid_upper,
+            _Intervals(*undecided),
+        )
+    cross, peaks, failed = _certify_all(*certified, model, L2, zero_dc, x_peak_max)
 
     # refinement -------------------------------------------------------------------------
     bw = np.full(K, np.inf)
     ubw = np.full(K, np.inf)
-    if cross.s.size:
+    if cross.s.size and fused is not None:  # the same brackets, Newton's glue in C
+        first, last, idx = kernels.fm_first_last(cross.s, cross.a, cross.b, K)
+        xr = _refine_crossings_compiled(cross.select(idx), model, L2)
+    elif cross.s.size:
         first, last = _first_last(cross)
         idx = np.unique(np.concatenate([first, last]))
         sub = cross.select(idx)
         xr = _refine_crossings(sub, model.take(sub.s), L2[sub.s])
+    if cross.s.size:
         root = np.empty(cross.s.size)
         root[idx] = xr
         bw[cross.s[first]] = np.sqrt(root[first]) / _TWO_PI
@@ -456,7 +481,12 @@ def certified_fast_path(lam: _C, r: _C, D: _F, level_sq: float) -> tuple[dict[st
 
     peak_x = np.full(K, np.nan)
     peak_F = np.full(K, -np.inf)
-    if peaks.s.size:
+    if peaks.s.size and fused is not None:  # Newton and the largest peak per row in C
+        br = (peaks.s, peaks.a, peaks.b, peaks.F1a, peaks.F1b)
+        _, _, peak_x, peak_F = kernels.fm_peaks(
+            br, model.mu, model.c, model.d2, _NEWTON_ITERS, _NEWTON_RTOL
+        )
+    elif peaks.s.size:
         xp, Fp = _refine_peaks(peaks, model.take(peaks.s))
         order_p = np.lexsort((-Fp, peaks.s))
         s_sorted = peaks.s[order_p]
@@ -577,15 +607,13 @@ class _Intervals:
         )
 
 
-def _certify_all(
+def _certify_grid(
     grid: tuple[_F, ...], model: _Model, L2: _F, zero_dc: _B, x_peak_max: _F
-) -> tuple[_Intervals, _Intervals, _B]:
-    """Certify every interval, bisecting those that fail; return crossing and peak brackets.
+) -> tuple[_F, _Intervals, _Intervals, _F, _Intervals]:
+    """Certify every interval of the grid: ``p_lo`` and the crossing, peak (with their upper
+    bounds) and undecided intervals, for :func:`_certify_all`.
 
-    ``grid`` holds ``(a, b, F_a, F'_a, F''_a, F_b, F'_b, F''_b)``, each of shape (K, M). Returns
-    the certified crossing brackets (end values on both sides of ``L2``, ``F`` strictly
-    monotone), the peak brackets (``F'`` from + to −, at most one maximum inside, possibly
-    the largest) and a per-sample flag of samples given up on.
+    ``grid`` holds ``(a, b, F_a, F'_a, F''_a, F_b, F'_b, F''_b)``, each of shape (K, M).
     """
     K, M = grid[0].shape
     # p_lo: the largest end value of an interval known to hold a (reportable) maximum, a lower
@@ -610,11 +638,29 @@ def _certify_all(
         idx = np.flatnonzero(mask)
         return _Intervals(idx // M, *(g.ravel()[idx] for g in grid)), upper.ravel()[idx]
 
-    cross_parts = [flat(ok & is_cross)[0]]
     pk, pk_upper = flat(ok & is_peak)
-    peak_parts, upper_parts = [pk], [pk_upper]
-    iv = flat(~ok)[0]
-    failed = np.zeros(K, dtype=bool)
+    return p_lo, flat(ok & is_cross)[0], pk, pk_upper, flat(~ok)[0]
+
+
+def _certify_all(
+    p_lo: _F,
+    grid_cross: _Intervals,
+    grid_peaks: _Intervals,
+    grid_upper: _F,
+    iv: _Intervals,
+    model: _Model,
+    L2: _F,
+    zero_dc: _B,
+    x_peak_max: _F,
+) -> tuple[_Intervals, _Intervals, _B]:
+    """Bisect the undecided intervals ``iv``; return the crossing and peak brackets.
+
+    Returns the certified crossing brackets (end values on both sides of ``L2``, ``F`` strictly
+    monotone), the peak brackets (``F'`` from + to −, at most one maximum inside, possibly
+    the largest) and a per-sample flag of samples given up on.
+    """
+    cross_parts, peak_parts, upper_parts = [grid_cross], [grid_peaks], [grid_upper]
+    failed = np.zeros(p_lo.size, dtype=bool)
     fields = (iv.a, iv.b, iv.Fa, iv.F1a, iv.F2a, iv.Fb, iv.F1b, iv.F2b)
     per_row = (model.mu, model.c, model.absc, model.d2, L2, zero_dc, x_peak_max)
     compiled = kernels.bisect_fm(
@@ -734,8 +780,8 @@ def _first_last(cross: _Intervals) -> tuple[_I, _I]:
     return first, last
 
 
-def _refine_crossings(br: _Intervals, model: _Model, L2: _F) -> _F:
-    """Roots of ``F(x) = L2`` in monotone brackets: Newton on ``log F`` in ``log x``."""
+def _crossing_start(br: _Intervals, L2: _F) -> tuple[_F, _F, _F, _F, _F]:
+    """``lo, hi``, ``F − L2`` at lo, ``log L2`` and the start of :func:`_refine_crossings`."""
     lo = br.a.copy()
     hi = br.b.copy()
     flo = br.Fa - L2  # sign at lo
@@ -749,6 +795,34 @@ def _refine_crossings(br: _Intervals, model: _Model, L2: _F) -> _F:
             np.nan,
         )
     x = np.where(np.isnan(x), _bisect_point(lo, hi), x)
+    return lo, hi, flo, logL2, x
+
+
+def _refine_crossings_compiled(br: _Intervals, model: _Model, L2: _F) -> _F:
+    """:func:`_refine_crossings` with each iteration's bookkeeping in C (``L2`` per sample)."""
+    l2 = L2[br.s]
+    lo, hi, flo, logL2, x = _crossing_start(br, l2)
+    s = np.ascontiguousarray(br.s, dtype=np.int64)
+    brackets = (s, x, lo, hi, flo, l2)
+    per_model = tuple(np.ascontiguousarray(v) for v in (model.mu, model.c, model.d2))
+    idx = np.arange(s.size, dtype=np.int64)
+    xi, F, F1 = (np.empty(s.size) for _ in range(3))
+    for _ in range(_NEWTON_ITERS):
+        if idx.size == 0:
+            break
+        n = idx.size
+        steps = (xi[:n], F[:n], F1[:n], xi[:n])
+        kernels.fm_cross_step(0, idx, brackets, per_model, steps, _NEWTON_RTOL)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            step = -(np.log(F[:n]) - logL2[idx]) * F[:n] / (xi[:n] * F1[:n])  # in log x
+            xn = xi[:n] * np.exp(step)
+        idx = kernels.fm_cross_step(1, idx, brackets, per_model, (*steps[:3], xn), _NEWTON_RTOL)
+    return x
+
+
+def _refine_crossings(br: _Intervals, model: _Model, L2: _F) -> _F:
+    """Roots of ``F(x) = L2`` in monotone brackets: Newton on ``log F`` in ``log x``."""
+    lo, hi, flo, logL2, x = _crossing_start(br, L2)
 
     def update(idx: _I, xi: NDArray, F: NDArray, F1: NDArray, _: NDArray) -> tuple:
         g = F - L2[idx]

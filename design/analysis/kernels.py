@@ -8,6 +8,11 @@ arrays. numpy loops over the ~9 modes with whole-array temporaries and is memory
 The bisection rounds of both certified searches run in one call each (:func:`bisect_fm`,
 :func:`bisect_h`: the rounds' midpoints, evaluations and certificates in C, the numpy rounds'
 brackets in their order), with one interval per row certified in tiles across the rows.
+Two fused kernels run whole pipelines per batch: :func:`pm_crossings` (the phase margin's grid,
+certificates, bisection, Newton and T(jω)) and :func:`fm_grid` with :func:`fm_peaks` and
+:func:`fm_cross_step` (the channel metrics' grid, certificates and refinements); the steps whose
+numpy results C cannot reproduce bit for bit (numpy's SIMD ``log``, ``exp``, ``**``, complex
+products and ``abs``) stay in numpy between them.
 
 Each kernel performs exactly the numpy operations, in the same order, in IEEE double precision
 (built with ``-ffp-contract=off``: no fused multiply-add; only + − × ÷ and √, all correctly
@@ -38,13 +43,20 @@ __all__ = [
     "certify_h",
     "enabled",
     "eval_points",
+    "fm_cross_step",
+    "fm_first_last",
+    "fm_grid",
+    "fm_peaks",
     "g_neg",
     "h_points",
     "interval_even_sums",
     "modal_available",
     "modal_inverse",
+    "pair_terms",
+    "pm_crossings",
     "reason",
     "residues",
+    "smallest_abs",
 ]
 
 _CODE = r"""
@@ -511,19 +523,20 @@ int sw_modal_inverse(ll N, ll n, const double* lam, const double* v, double* vin
         if (t > best) { best = t; p = i; }
       }
       if (best == 0.0 || best != best) { singular = 1; break; }
+      /* columns <= k of the left half are never read again: the row operations skip them */
       double* restrict gk = X + k * w2;
       if (p != k) {
         double* restrict gp = X + p * w2;
-        for (ll j = 0; j < w2; ++j) { const double t = gk[j]; gk[j] = gp[j]; gp[j] = t; }
+        for (ll j = k; j < w2; ++j) { const double t = gk[j]; gk[j] = gp[j]; gp[j] = t; }
       }
       const double inv = 1.0 / gk[k];
-      for (ll j = 0; j < w2; ++j) gk[j] *= inv;
+      for (ll j = k + 1; j < w2; ++j) gk[j] *= inv;
       for (ll i = 0; i < n; ++i) {
         if (i == k) continue;
         double* restrict gi = X + i * w2;
         const double f = gi[k];
         if (f != 0.0)
-          for (ll j = 0; j < w2; ++j) gi[j] -= f * gk[j];
+          for (ll j = k + 1; j < w2; ++j) gi[j] -= f * gk[j];
       }
     }
     if (singular) {
@@ -732,6 +745,205 @@ int sw_bisect_h(ll n0, ll m, ll rounds, const ll* s0, const double* const* v0, c
   return status;
 }
 
+/* --- modal.phase_margins_from_t after its terms, in one call ------------------------------ */
+
+/* np.sort's order: NaN last */
+static inline int sort_less(double a, double b) { return a < b || (b != b && a == a); }
+
+/* append interval (s, v[0 … nv)) to iv (n of them, room for *room; grown as needed) */
+static int ivals_push(ivals* iv, ll* n, ll* room, int nv, ll s, const double* v) {
+  if (*n == *room) {
+    const ll more = 2 * *room + 64;
+    ll* ns = (ll*)realloc(iv->s, sizeof(ll) * more);
+    if (!ns) return 0;
+    iv->s = ns;
+    for (int f = 0; f < nv; ++f) {
+      double* nvf = (double*)realloc(iv->v[f], sizeof(double) * more);
+      if (!nvf) return 0;
+      iv->v[f] = nvf;
+    }
+    *room = more;
+  }
+  iv->s[*n] = s;
+  for (int f = 0; f < nv; ++f) iv->v[f][*n] = v[f];
+  ++*n;
+  return 1;
+}
+
+/* the values x[0 … n) (nearly in order) and y[0 … ny) sorted as np.sort into x[0 … n + ny) */
+static void sort_merged(double* x, ll n, double* y, ll ny) {
+  for (int pass = 0; pass < 2; ++pass) {  /* insertion sorts of x, then of y */
+    double* z = pass ? y : x;
+    for (ll q = 1; q < (pass ? ny : n); ++q) {
+      const double v = z[q];
+      ll k = q;
+      for (; k > 0 && sort_less(v, z[k - 1]); --k) z[k] = z[k - 1];
+      z[k] = v;
+    }
+  }
+  for (ll i = n - 1, j = ny - 1, k = n + ny - 1; j >= 0; --k)  /* merged from the back */
+    x[k] = (i >= 0 && sort_less(y[j], x[i])) ? x[i--] : y[j--];
+}
+
+/* modal._newton for one bracket [lo, hi] of row s (its iterations are independent per root) */
+static double pm_newton(ll s, double lo, double hi, double hlo, double hhi, ll m,
+                        const double* mu, const double* c, const double* e, double rtol,
+                        ll iterations) {
+  double x = lo - (hlo * (hi - lo)) / (hhi - hlo);
+  x = ((x > lo) && (x < hi)) ? x : 0.5 * (lo + hi);
+  for (ll it = 0; it < iterations; ++it) {
+    double hx, dx;
+    sw_h_single(1, m, &s, &x, mu, c, e, &hx, &dx);
+    if ((hx > 0) == (hlo > 0)) lo = x; else hi = x;
+    const double xn = x - hx / dx;
+    double nw = (isfinite(xn) && (xn >= lo) && (xn <= hi)) ? xn : 0.5 * (lo + hi);
+    if (hx == 0) nw = x;
+    const int converged = (fabs(nw - x) <= rtol * fabs(nw)) || (hi - lo <= rtol * hi);
+    x = nw;
+    if (converged) break;
+  }
+  return x;
+}
+
+/* modal.pair_terms: per row the stable order of the poles by kind (0: Im λ > 0 and
+   (Im λ)² > (Re λ)², 1: Im λ >= 0, 2: the rest), its first *width (the most kept poles of a
+   row) in sel (K × width), counts (kept, kind 0) per row, and each of the ng complex arrays
+   gather (K × n) taken at sel into out (K × width) */
+int sw_pair_terms(ll K, ll n, const double* lam, ll ng, const double* const* gather, ll* sel,
+                  ll* counts, double* const* out, ll* width) {
+  ll w = 0;
+  for (ll i = 0; i < K; ++i) {
+    const double* li = lam + 2 * i * n;
+    ll keep = 0, peaky = 0;
+    for (ll k = 0; k < n; ++k) {
+      const double re = li[2 * k], im = li[2 * k + 1];
+      keep += im >= 0.0;
+      peaky += (im > 0.0) && (im * im > re * re);
+    }
+    counts[2 * i] = keep;
+    counts[2 * i + 1] = peaky;
+    w = keep > w ? keep : w;
+  }
+  for (ll i = 0; i < K; ++i) {
+    const double* li = lam + 2 * i * n;
+    ll* si = sel + i * w;
+    ll j = 0;
+    for (int kind = 0; kind < 3 && j < w; ++kind)
+      for (ll k = 0; k < n && j < w; ++k) {
+        const double re = li[2 * k], im = li[2 * k + 1];
+        const int kk = (im > 0.0) && (im * im > re * re) ? 0 : (im >= 0.0 ? 1 : 2);
+        if (kk == kind) si[j++] = k;
+      }
+    for (ll g = 0; g < ng; ++g)
+      for (ll q = 0; q < w; ++q) {
+        out[g][2 * (i * w + q)] = gather[g][2 * (i * n + si[q])];
+        out[g][2 * (i * w + q) + 1] = gather[g][2 * (i * n + si[q]) + 1];
+      }
+  }
+  *width = w;
+  return 0;
+}
+
+/* per row s < K the value v[q] (fs[q] = s) of smallest |v| as np.lexsort((|v|, fs))'s first
+   of the row (the first of equal ones; nan last); inf for rows without any */
+int sw_smallest_abs(ll K, ll n, const ll* fs, const double* v, ll* best, double* out) {
+  for (ll s = 0; s < K; ++s) best[s] = -1;
+  for (ll q = 0; q < n; ++q) {
+    const ll s = fs[q];
+    if (best[s] < 0 || sort_less(fabs(v[q]), fabs(v[best[s]]))) best[s] = q;
+  }
+  for (ll s = 0; s < K; ++s) out[s] = best[s] < 0 ? INFINITY : v[best[s]];
+  return 0;
+}
+
+/* modal.phase_margins_from_t from its terms (mu, c, absc, e: K × m; the first m_loc terms
+   local where `local`) to T(jω) at each refined crossover: per row the grid in x = ω² (0, the
+   squares of w_lo·far[0:3], w_hi·far[3:6] and the coarse points, each local mode's
+   Re μ + xl·|Im μ| where > 0, else 0; sorted as np.sort), h there (sw_h_points), the
+   certificates (sw_certify_h); the one-crossing intervals in row order, then those of the
+   bisection of the undecided ones (sw_bisect_h), each refined by _newton, and T(jω) there
+   (sw_g_neg on the row's n poles lam, residues r, feedthrough dd). Out: the rows fs and T of
+   the *n_out crossovers, failed as sw_bisect_h. Returns 0; 3 when more than `cap` crossovers
+   come out, 4 without memory. */
+int sw_pm_crossings(ll K, ll m, ll m_loc, ll n_coarse, ll n_xl, ll n, const double* const* terms,
+                    const unsigned char* local, const double* const* grid,
+                    const double* const* loop, double slack, ll rounds, double rtol,
+                    ll iterations, ll cap, ll* fs, double* t, ll* n_out, unsigned char* failed) {
+  const double *mu = terms[0], *c = terms[1], *absc = terms[2], *e = terms[3];
+  const double *coarse = grid[0], *w_lo = grid[1], *w_hi = grid[2], *far = grid[3];
+  const double *xl = grid[4], *lam = loop[0], *r = loop[1], *dd = loop[2];
+  if (m > 256 || n > 256) return 1;
+  const ll M = 7 + n_coarse + n_xl * m_loc;
+  double* buf = (double*)malloc(sizeof(double) * (6 * M + 4 * (cap > 0 ? cap : 1)) + 2 * M);
+  ivals todo;
+  ll nt = 0, room = 64;
+  const int ok = ivals_alloc(&todo, room, 6);
+  if (!buf || !ok) { free(buf); ivals_free(&todo); return 4; }
+  double *x = buf, *b = x + M, *h = b + M, *hb = h + M, *dh = hb + M, *db = dh + M;
+  double *lo = db + M, *hi = lo + cap, *hlo = hi + cap, *hhi = hlo + cap;
+  unsigned char* none = (unsigned char*)(hhi + cap);
+  unsigned char* one = none + M;
+  ll nf = 0;
+  int status = 0;
+  for (ll i = 0; i < K && !status; ++i) {
+    const double* mi = mu + 2 * i * m;
+    const unsigned char* li = local + i * m_loc;
+    ll j = 0;
+    x[j++] = 0.0;
+    for (ll k = 0; k < m_loc; ++k)
+      for (ll p = 0; p < n_xl; ++p)
+        if (!(li[k] && mi[2 * k] + xl[p] * fabs(mi[2 * k + 1]) > 0.0)) x[j++] = 0.0;
+    for (ll p = 0; p < 6 + n_coarse; ++p) {  /* in their order: w_lo·far, coarse, w_hi·far */
+      const ll q = p - 3;
+      const double f = p < 3          ? w_lo[i] * far[p]
+                       : q < n_coarse ? coarse[i * n_coarse + q]
+                                      : w_hi[i] * far[q - n_coarse + 3];
+      x[j++] = f * f;
+    }
+    ll nl = 0;
+    for (ll k = 0; k < m_loc; ++k)
+      for (ll p = 0; p < n_xl; ++p) {
+        const double v = mi[2 * k] + xl[p] * fabs(mi[2 * k + 1]);
+        if (li[k] && v > 0.0) b[nl++] = v;
+      }
+    sort_merged(x, j, b, nl);
+    sw_h_points(1, M, m, 0, x, mi, c + 2 * i * m, e + i, h, dh);
+    for (ll q = 0; q + 1 < M; ++q) { b[q] = x[q + 1]; hb[q] = h[q + 1]; db[q] = dh[q + 1]; }
+    b[M - 1] = INFINITY; hb[M - 1] = 0.0; db[M - 1] = 0.0;
+    sw_certify_h(1, M, m, 0, x, b, h, hb, dh, db, mi, absc + i * m, e + i, slack, none, one);
+    for (ll q = 0; q < M; ++q) {
+      if (one[q]) {
+        if (nf >= cap) { status = 3; break; }
+        fs[nf] = i; lo[nf] = x[q]; hi[nf] = b[q]; hlo[nf] = h[q]; hhi[nf] = hb[q];
+        ++nf;
+      } else if (!none[q]) {
+        const double v[6] = {x[q], b[q], h[q], hb[q], dh[q], db[q]};
+        if (!ivals_push(&todo, &nt, &room, 6, i, v)) { status = 4; break; }
+      }
+    }
+  }
+  ll nb = 0;
+  if (!status) {
+    double* into[4] = {lo + nf, hi + nf, hlo + nf, hhi + nf};
+    status = sw_bisect_h(nt, m, rounds, todo.s, (const double* const*)todo.v, mu, c, absc, e,
+                         slack, cap - nf, fs + nf, into, &nb, failed);
+  }
+  ivals_free(&todo);
+  if (!status) {
+    nf += nb;
+    for (ll q = 0; q < nf; ++q) {
+      const ll s = fs[q];
+      const double w = sqrt(pm_newton(s, lo[q], hi[q], hlo[q], hhi[q], m, mu, c, e, rtol,
+                                      iterations));
+      const double lk[2] = {-(0.0 * w - 1.0 * 0.0), -(0.0 * 0.0 + 1.0 * w)};  /* −(1j·w) */
+      sw_g_neg(1, 1, n, lk, lam + 2 * s * n, r + 2 * s * n, dd + s, t + 2 * q);
+    }
+    *n_out = nf;
+  }
+  free(buf);
+  return status;
+}
+
 /* batch_metrics._certify_all's bisection rounds: the intervals that failed the grid's
    certificates (s, a, b, F_a, F'_a, F''_a, F_b, F'_b, F''_b), n0 of them, are halved at
    _bisect_point with the same F (sw_eval_points) and certificates (sw_certify_fm) as the numpy
@@ -818,6 +1030,229 @@ int sw_bisect_fm(ll n0, ll m, ll rounds, const ll* s0, const double* const* v0,
 }
 """
 
+# --- batch_metrics.certified_fast_path fused: terms, grid, certificates, Newton refinements ---
+_FM_CODE = r"""
+/* append interval j of one row's columns v (8) to a list (row s_out, columns v_out) */
+static inline int fm_emit(ll row, ll j, double* const* v, ll* count, ll cap, ll* s_out,
+                          double** v_out) {
+  if (*count >= cap) return 0;
+  s_out[*count] = row;
+  for (int f = 0; f < 8; ++f) v_out[f][*count] = v[f][j];
+  ++*count;
+  return 1;
+}
+
+/* x sorted ascending (finite values, zeros all +0: one result whatever the method): its first
+   n0 values (about sorted) and then nrun runs of len (each about sorted) are insertion-sorted
+   in turn, each run merged from the back into the sorted start (tmp: len scratch values) */
+static void fm_sort_runs(double* x, double* tmp, ll n0, ll nrun, ll len) {
+  ll n = 0;
+  for (ll k = -1; k < nrun; ++k) {
+    double* run = x + n;
+    const ll nr = k < 0 ? n0 : len;
+    for (ll j = 1; j < nr; ++j) {
+      const double t = run[j];
+      ll q = j;
+      while (q > 0 && run[q - 1] > t) { run[q] = run[q - 1]; --q; }
+      run[q] = t;
+    }
+    for (ll j = 0; j < nr; ++j) tmp[j] = run[j];
+    ll i = n - 1, o = n + nr - 1;
+    for (ll j = nr - 1; j >= 0; --o) x[o] = (i >= 0 && x[i] > tmp[j]) ? x[i--] : tmp[j--];
+    n += nr;
+  }
+}
+
+/* certified_fast_path's grid of row i in x = ω² (0, the far and coarse points squared, each
+   local mode's points: 0 unless > 0), sorted; its F, F', F'' (F(0) = F0), the certificates of
+   its intervals [x_j, x_(j+1)] and the tail (sw_certify_fm), p_lo (the best certified maximum)
+   and the intervals in _certify_grid's order: crossing brackets (cs, cv), peak brackets (ps, pv,
+   pup: upper bound) and the undecided ones (us, uv). Returns 0; 3 when more than `cap` of a
+   kind come out, 4 without memory, 1 with more than 256 terms. */
+int sw_fm_grid(ll K, ll m, ll m_loc, ll n_coarse, ll n_t, const double* mu, const double* c,
+               const double* absc, const double* d2, const double* L2,
+               const unsigned char* zero_dc, const double* xpm, const double* F0,
+               const unsigned char* local, const double* w_lo, const double* w_hi,
+               const double* coarse, const double* far, const double* loc_t, double slack,
+               double tiny_rel, double* p_lo, ll cap, ll* cs, double** cv, ll* ncross, ll* ps,
+               double** pv, double* pup, ll* npeak, ll* us, double** uv, ll* nund) {
+  if (m > 256) return 1;
+  const ll M = 7 + n_coarse + m_loc * n_t;
+  double* buf = (double*)malloc(sizeof(double) * 10 * M + 4 * M);
+  if (!buf) return 4;
+  double* v[8];
+  for (int f = 0; f < 8; ++f) v[f] = buf + f * M;
+  double *x = v[0], *b = v[1], *F = v[2], *F1 = v[3], *F2 = v[4];
+  double *upper = buf + 8 * M, *fmax = buf + 9 * M;
+  unsigned char* flags = (unsigned char*)(buf + 10 * M);
+  unsigned char *cross_ok = flags, *peak_ok = flags + M, *is_cross = flags + 2 * M,
+                *has_max = flags + 3 * M;
+  ll nc = 0, np_ = 0, nu = 0;
+  int status = 0;
+  for (ll i = 0; i < K && !status; ++i) {
+    const double* mi = mu + 2 * i * m;
+    ll n = 0;
+    x[n++] = 0.0;
+    for (int f = 0; f < 3; ++f) { const double t = w_lo[i] * far[f]; x[n++] = t * t; }
+    for (ll j = 0; j < n_coarse; ++j) {
+      const double t = coarse[i * n_coarse + j];
+      x[n++] = t * t;
+    }
+    for (int f = 3; f < 6; ++f) { const double t = w_hi[i] * far[f]; x[n++] = t * t; }
+    for (ll k = 0; k < m_loc; ++k) {
+      const double mur = mi[2 * k], mui = mi[2 * k + 1];
+      const int ok = local[i * m_loc + k] != 0;
+      for (ll j = 0; j < n_t; ++j) {
+        const double t = mur + loc_t[j] * mui;
+        x[n++] = (ok && t > 0.0) ? t : 0.0;
+      }
+    }
+    fm_sort_runs(x, fmax, 7 + n_coarse, m_loc, n_t);
+    sw_eval_points(1, M, m, 0, x, mi, c + 2 * i * m, d2 + i, F, F1, F2);
+    F[0] = F0[i];
+    for (ll j = 0; j + 1 < M; ++j) {
+      b[j] = x[j + 1]; v[5][j] = F[j + 1]; v[6][j] = F1[j + 1]; v[7][j] = F2[j + 1];
+    }
+    b[M - 1] = INFINITY; v[5][M - 1] = d2[i]; v[6][M - 1] = 0.0; v[7][M - 1] = 0.0;
+    sw_certify_fm(1, M, m, 0, x, b, F, F1, F2, v[5], v[6], v[7], mi, absc + i * m, d2 + i,
+                  L2 + i, zero_dc + i, xpm + i, slack, tiny_rel, cross_ok, peak_ok, is_cross,
+                  has_max, upper, fmax);
+    double lo = -INFINITY;
+    for (ll j = 0; j < M; ++j) lo = vmax(lo, has_max[j] ? fmax[j] : -INFINITY);
+    p_lo[i] = lo;
+    for (ll j = 0; j < M && !status; ++j) {
+      const int low = upper[j] <= lo;
+      const int ok = cross_ok[j] && (peak_ok[j] || low);
+      if (!ok) {
+        if (!fm_emit(i, j, v, &nu, cap, us, uv)) status = 3;
+        continue;
+      }
+      if (is_cross[j] && !fm_emit(i, j, v, &nc, cap, cs, cv)) status = 3;
+      if (has_max[j] && !low) {
+        if (np_ < cap) pup[np_] = upper[j];
+        if (!fm_emit(i, j, v, &np_, cap, ps, pv)) status = 3;
+      }
+    }
+  }
+  free(buf);
+  *ncross = nc;
+  *npeak = np_;
+  *nund = nu;
+  return status;
+}
+
+static inline double fm_bisect_point(double lo, double hi) {
+  return isinf(hi) ? 100.0 * lo : (lo > 0.0 ? sqrt(lo * hi) : hi / 16.0);
+}
+
+/* batch_metrics._refine_peaks and the largest peak per row: Newton on F' from the secant start
+   in each peak bracket (s, a, b, F'_a, F'_b), n of them, as the numpy iterations (`iters`,
+   relative step `rtol`); x, F at each bracket's maximum, and per row s the bracket of the
+   largest F (the first of equals; nan only when all are): peak_x[s], peak_F[s]. */
+int sw_fm_peaks(ll n, ll m, ll iters, double rtol, const ll* s, const double* a,
+                const double* b, const double* f1a, const double* f1b, const double* mu,
+                const double* c, const double* d2, double* xp, double* Fp, double* peak_x,
+                double* peak_F, ll* best) {
+  for (ll i = 0; i < n; ++i) {
+    double lo = a[i], hi = b[i];
+    const double f1lo = f1a[i], f1hi = f1b[i];
+    double x = lo - (f1lo * (hi - lo)) / (f1hi - f1lo);
+    x = (isfinite(x) && x > lo && x < hi) ? x : fm_bisect_point(lo, hi);
+    if (f1hi == 0.0) x = hi;
+    for (ll it = 0; it < iters && f1hi != 0.0; ++it) {
+      double F, G1, G2;
+      sw_eval_points(1, 1, m, s + i, &x, mu, c, d2, &F, &G1, &G2);
+      if (G1 > 0.0) lo = x; else hi = x;
+      const double xn = x - G1 / G2;
+      const int inside = isfinite(xn) && (xn > lo) && (xn < hi);
+      const int conv = (fabs(xn - x) <= rtol * x) || (G1 == 0.0);
+      x = inside ? xn : (conv ? x : fm_bisect_point(lo, hi));
+      if (conv || (hi - lo) <= rtol * hi) break;
+    }
+    double G1, G2;
+    xp[i] = x;
+    sw_eval_points(1, 1, m, s + i, &x, mu, c, d2, Fp + i, &G1, &G2);
+  }
+  for (ll i = 0; i < n; ++i) {
+    const ll r = s[i];
+    const ll j = best[r];
+    if (j < 0 || (Fp[j] != Fp[j] && Fp[i] == Fp[i]) || Fp[i] > Fp[j]) best[r] = i;
+  }
+  for (ll i = 0; i < n; ++i) {
+    const ll r = s[i];
+    if (best[r] == i) { peak_x[r] = xp[i]; peak_F[r] = Fp[i]; }
+  }
+  return 0;
+}
+
+/* batch_metrics._first_last and the brackets to refine: over the crossing brackets (s, a, b),
+   n of them, per row r (K) the first of the lowest a and the first of the highest b; first,
+   last (the rows with a bracket, ascending; their count in *nrows) and idx (the brackets
+   either names, ascending; their count in *nidx); best (2K) and mark (n) are scratch. */
+int sw_fm_first_last(ll n, ll K, const ll* s, const double* a, const double* b, ll* first,
+                     ll* last, ll* nrows, ll* idx, ll* nidx, ll* best, unsigned char* mark) {
+  ll* lo = best;
+  ll* hi = best + K;
+  for (ll r = 0; r < K; ++r) { lo[r] = -1; hi[r] = -1; }
+  for (ll i = 0; i < n; ++i) {
+    const ll r = s[i];
+    if (lo[r] < 0 || a[i] < a[lo[r]]) lo[r] = i;
+    if (hi[r] < 0 || b[i] > b[hi[r]]) hi[r] = i;
+    mark[i] = 0;
+  }
+  ll k = 0;
+  for (ll r = 0; r < K; ++r) {
+    if (lo[r] < 0) continue;
+    first[k] = lo[r]; last[k] = hi[r]; ++k;
+    mark[lo[r]] = 1; mark[hi[r]] = 1;
+  }
+  *nrows = k;
+  k = 0;
+  for (ll i = 0; i < n; ++i)
+    if (mark[i]) idx[k++] = i;
+  *nidx = k;
+  return 0;
+}
+
+static inline double fm_sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : v * 0.0); }
+
+/* one Newton iteration of batch_metrics._refine_crossings on the active brackets idx (n) of
+   (s: model rows; x, lo, hi, flo: F − L2 at lo; l2), in two halves around numpy's log/exp
+   step: phase 0 evaluates F, F' at x (xi, F, F1 out) and narrows the brackets; phase 1 takes
+   the Newton points xn, moves x and compacts idx to the rows still active (*count of them). */
+int sw_fm_cross_step(int phase, ll n, ll m, double rtol, ll* idx, const ll* s, double* x,
+                    double* lo, double* hi, double* flo, const double* l2, const double* mu,
+                    const double* c, const double* d2, double* xi, double* F, double* F1,
+                    const double* xn, ll* count) {
+  ll keep = 0;
+  for (ll i = 0; i < n; ++i) {
+    const ll j = idx[i];
+    if (phase == 0) {
+      double G2;
+      xi[i] = x[j];
+      sw_eval_points(1, 1, m, s + j, xi + i, mu, c, d2, F + i, F1 + i, &G2);
+      const double g = F[i] - l2[j];
+      if (fm_sign(g) == fm_sign(flo[j])) { lo[j] = xi[i]; flo[j] = g; } else hi[j] = xi[i];
+      continue;
+    }
+    const double g = F[i] - l2[j];
+    const int inside = isfinite(xn[i]) && (F[i] > 0.0) && (xn[i] > lo[j]) && (xn[i] < hi[j]);
+    const int conv = (fabs(xn[i] - xi[i]) <= rtol * xi[i]) || (g == 0.0);
+    x[j] = inside ? xn[i] : (conv ? xi[i] : fm_bisect_point(lo[j], hi[j]));
+    if (!(conv || (hi[j] - lo[j]) <= rtol * hi[j])) idx[keep++] = j;
+  }
+  *count = phase == 0 ? n : keep;
+  return 0;
+}
+"""
+_P, _LL, _D = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_double
+_FM_SIGNATURES = (
+    ("sw_fm_grid", [_LL, _LL, _LL, _LL, _LL, *[_P] * 14, _D, _D, _P, _LL, *[_P] * 10]),
+    ("sw_fm_peaks", [_LL, _LL, _LL, _D, *[_P] * 13]),
+    ("sw_fm_first_last", [_LL, _LL, *[_P] * 10]),
+    ("sw_fm_cross_step", [ctypes.c_int, _LL, _LL, _D, *[_P] * 15]),
+)
+
 _FLAGS = ("-O3", "-fPIC", "-shared", "-ffp-contract=off", "-fno-math-errno")
 MAX_TERMS = 256  # sw_h_single's buffer
 _lock = threading.Lock()
@@ -837,7 +1272,7 @@ def _library(switch: str = "on") -> ctypes.CDLL | None:
         if "lib" not in _state:
             from swashlab.design.analysis.compiled import load_library
 
-            lib, why = load_library(_CODE, "swashlab_kernels", _FLAGS)
+            lib, why = load_library(_CODE + _FM_CODE, "swashlab_kernels", _FLAGS)
             if lib is not None:
                 p = ctypes.c_void_p
                 ll = ctypes.c_longlong
@@ -855,7 +1290,11 @@ def _library(switch: str = "on") -> ctypes.CDLL | None:
                     ("sw_modal_inverse", [ll, ll, p, p, p, p, p]),
                     ("sw_residues", [ll, ll, ll, p, p, p, p, p]),
                     ("sw_bisect_h", [ll, ll, ll, p, p, p, p, p, p, d, ll, p, p, p, p]),
+                    ("sw_pm_crossings", [*[ll] * 6, *[p] * 4, d, ll, d, ll, ll, *[p] * 4]),
+                    ("sw_pair_terms", [ll, ll, p, ll, p, p, p, p, p]),
+                    ("sw_smallest_abs", [ll, ll, p, p, p, p]),
                     ("sw_bisect_fm", [ll, ll, ll, p, p, *[p] * 7, d, d, p, p, ll, *[p] * 7]),
+                    *_FM_SIGNATURES,
                 ):
                     fn = getattr(lib, name)
                     fn.argtypes, fn.restype = args, ctypes.c_int
@@ -1155,6 +1594,87 @@ def bisect_h(
     return _growing(attempt, 4 * s.size + 64)  # type: ignore[return-value]
 
 
+def pair_terms(
+    lam: _C, *gather: _C
+) -> tuple[NDArray[np.intp], NDArray[np.bool_], NDArray[np.bool_], list[_C]] | None:
+    """``modal.pair_terms(lam)`` compiled, and each of ``gather`` (K, n) taken at its indices
+    (as ``np.take_along_axis``); None when the kernels are off or there are no rows."""
+    lib = _library()
+    if lib is None or not lam.size:
+        return None
+    lam = _cplx(lam)
+    K, n = lam.shape
+    cols = [_cplx(g) for g in gather]
+    sel, counts = np.empty(K * n, dtype=np.int64), np.empty((K, 2), dtype=np.int64)
+    out = [np.empty(K * n, dtype=np.complex128) for _ in cols]
+    width = ctypes.c_longlong(0)
+    lib.sw_pair_terms(
+        K, n, _ptr(lam), len(cols), _pointers(cols), _ptr(sel), _ptr(counts), _pointers(out),
+        ctypes.byref(width),
+    )  # fmt: skip
+    w, w_loc = width.value, int(counts[:, 1].max())
+    valid = np.arange(w) < counts[:, :1]
+    local = np.arange(w_loc) < counts[:, 1:]
+    return sel[: K * w].reshape(K, w), valid, local, [v[: K * w].reshape(K, w) for v in out]
+
+
+def smallest_abs(K: int, rows: NDArray[np.intp], value: _F) -> _F | None:
+    """Per row ``s < K`` the ``value[q]`` (``rows[q] = s``) of smallest ``|value|``, the first
+    of equal ones and nan last (as ``np.lexsort``); inf for rows without; None when off."""
+    lib = _library()
+    if lib is None:
+        return None
+    rows, value = np.ascontiguousarray(rows, dtype=np.int64), _real(value)
+    if rows.size and (rows.min() < 0 or rows.max() >= K):
+        raise ValueError("smallest_abs: rows outside 0 … K − 1")
+    out, best = np.empty(K), np.empty(K, dtype=np.int64)
+    lib.sw_smallest_abs(K, rows.size, *map(_ptr, (rows, value, best, out)))
+    return out
+
+
+def pm_crossings(
+    terms: tuple[_C, _C, _F, _F, NDArray[np.bool_]],
+    grid: tuple[_F, _F, _F, _F, _F],
+    loop: tuple[_C, _C, _F],
+    slack: float,
+    rounds: int,
+    rtol: float,
+    iterations: int,
+) -> tuple[NDArray[np.intp], _C, NDArray[np.bool_]] | None:
+    """``modal.phase_margins_from_t`` from its terms to T(jω) at the crossovers, in one call.
+
+    ``terms`` ``(mu, c, absc, e, local)``, ``grid`` ``(coarse, w_lo, w_hi, far, xlocal)``,
+    ``loop`` ``(lam, r, dd)``; returns the crossovers' rows and T there (the numpy path's
+    brackets, in its order, refined as ``modal._newton``) and the failed rows, or None when
+    the kernels are off or out of memory (the numpy path then).
+    """
+    lib = _library()
+    mu, c, absc, e, local = terms
+    lam, r, dd = loop
+    if lib is None or mu.shape[1] > MAX_TERMS or lam.shape[1] > MAX_TERMS:
+        return None
+    model = [_cplx(mu), _cplx(c), _real(absc), _real(e)]
+    local = np.ascontiguousarray(local, dtype=np.uint8)
+    columns = [_real(v) for v in grid]
+    per_row = [_cplx(lam), _cplx(r), _real(dd)]
+    K, m = mu.shape
+    sizes = (K, m, local.shape[1], columns[0].shape[1], columns[4].size, lam.shape[1])
+
+    def attempt(cap: int) -> tuple[int, object]:
+        fs, t = np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.complex128)
+        failed = np.zeros(K, dtype=np.uint8)
+        found = ctypes.c_longlong(0)
+        status = lib.sw_pm_crossings(
+            *sizes, _pointers(model), _ptr(local), _pointers(columns), _pointers(per_row),
+            slack, rounds, rtol, iterations, cap, _ptr(fs), _ptr(t), ctypes.byref(found),
+            _ptr(failed),
+        )  # fmt: skip
+        k = found.value
+        return status, (fs[:k], t[:k], failed.view(np.bool_))
+
+    return _growing(attempt, 4 * K + 64)  # type: ignore[return-value]
+
+
 def bisect_fm(
     s: NDArray[np.intp],
     ends: tuple[_F, ...],
@@ -1198,3 +1718,128 @@ def bisect_fm(
         return status, (cross, peaks, pup[:q], lo, fail.view(np.bool_))
 
     return _growing(attempt, 4 * s.size + 64)  # type: ignore[return-value]
+
+
+# --- certified_fast_path fused (batch_metrics) -------------------------------------------------
+
+
+def fm_grid(
+    model: tuple[NDArray, ...],
+    grid: tuple[NDArray, ...],
+    slack: float,
+    tiny_rel: float,
+) -> tuple[_F, tuple[NDArray, ...], tuple[NDArray, ...], _F, tuple[NDArray, ...]] | None:
+    """``certified_fast_path``'s grid, its F and certificates up to the bisection, compiled.
+
+    ``model`` is ``(mu, c, absc, d2, L2, zero_dc, x_peak_max, F0)`` per row, ``grid``
+    ``(local, w_lo, w_hi, coarse, far, local_t)``: the local-mode flags (K, m_loc), the grid's
+    ends, the coarse points (K, n), the far factors (6: 3 of ``w_lo``, 3 of ``w_hi``) and the
+    offsets of the local points. Returns ``p_lo`` and the grid's crossing brackets ``(s,
+    *ends)``, peak brackets, their upper bounds and undecided intervals, in ``_certify_grid``'s
+    order; None when the kernels are off.
+    """
+    lib = _library()
+    mu, c, absc, d2, L2, zero_dc, x_peak_max, F0 = model
+    if lib is None or mu.shape[1] > MAX_TERMS:
+        return None
+    local, w_lo, w_hi, coarse, far, loc_t = grid
+    K, m = mu.shape
+    per_row = [_cplx(mu), _cplx(c), _real(absc), *map(_real, (d2, L2))]
+    per_row += [np.ascontiguousarray(zero_dc, dtype=np.uint8), _real(x_peak_max), _real(F0)]
+    per_row += [np.ascontiguousarray(local, dtype=np.uint8), *map(_real, (w_lo, w_hi, coarse))]
+    per_row += [_real(far), _real(loc_t)]
+    m_loc, n_coarse, n_t = local.shape[1], coarse.shape[1], loc_t.size
+
+    def attempt(cap: int) -> tuple[int, object]:
+        p_lo = np.empty(K)
+        lists = [(np.empty(cap, dtype=np.int64), [np.empty(cap) for _ in range(8)]) for _ in "cpu"]
+        pup = np.empty(cap)
+        counts = [ctypes.c_longlong(0) for _ in "cpu"]
+        (cs, cv), (ps, pv), (us, uv) = lists
+        status = lib.sw_fm_grid(
+            K, m, m_loc, n_coarse, n_t, *map(_ptr, per_row), slack, tiny_rel, _ptr(p_lo), cap,
+            _ptr(cs), _pointers(cv), ctypes.byref(counts[0]), _ptr(ps), _pointers(pv),
+            _ptr(pup), ctypes.byref(counts[1]), _ptr(us), _pointers(uv), ctypes.byref(counts[2]),
+        )  # fmt: skip
+        out = [
+            (s[: n.value], *(v[: n.value] for v in v8))
+            for (s, v8), n in zip(lists, counts, strict=True)
+        ]
+        return status, (p_lo, out[0], out[1], pup[: counts[1].value], out[2])
+
+    return _growing(attempt, 4 * K + 64)  # type: ignore[return-value]
+
+
+def fm_peaks(
+    brackets: tuple[NDArray, ...], mu: _C, c: _C, d2: _F, iters: int, rtol: float
+) -> tuple[_F, _F, _F, _F]:
+    """``batch_metrics._refine_peaks`` compiled, with the largest peak of each row.
+
+    ``brackets`` is ``(s, a, b, F'_a, F'_b)``; returns the maxima ``x``, ``F`` of the brackets
+    and per row of ``mu, c, d2`` the ``x``, ``F`` of its largest (nan, −inf without a peak).
+    """
+    lib = _library()
+    assert lib is not None
+    s = np.ascontiguousarray(brackets[0], dtype=np.int64)
+    a, b, f1a, f1b = (_real(v) for v in brackets[1:])
+    mu, c, d2 = _cplx(mu), _cplx(c), _real(d2)
+    K, n = mu.shape[0], s.size
+    xp, Fp = np.empty(n), np.empty(n)
+    peak_x, peak_F = np.full(K, np.nan), np.full(K, -np.inf)
+    best = np.full(K, -1, dtype=np.int64)
+    lib.sw_fm_peaks(
+        n, mu.shape[1], iters, rtol,
+        *map(_ptr, (s, a, b, f1a, f1b, mu, c, d2, xp, Fp, peak_x, peak_F, best)),
+    )  # fmt: skip
+    return xp, Fp, peak_x, peak_F
+
+
+def fm_first_last(s: NDArray[np.intp], a: _F, b: _F, K: int) -> tuple[NDArray[np.int64], ...]:
+    """``batch_metrics._first_last`` compiled, with the sorted union of both (the brackets to
+    refine): of the crossing brackets ``(s, a, b)`` of ``K`` rows."""
+    lib = _library()
+    assert lib is not None
+    s = np.ascontiguousarray(s, dtype=np.int64)
+    a, b = _real(a), _real(b)
+    n = s.size
+    first, last, idx = (np.empty(n, dtype=np.int64) for _ in range(3))
+    nrows, nidx = ctypes.c_longlong(0), ctypes.c_longlong(0)
+    best, mark = np.empty(2 * K, dtype=np.int64), np.empty(n, dtype=np.uint8)
+    lib.sw_fm_first_last(
+        n, K, *map(_ptr, (s, a, b, first, last)), ctypes.byref(nrows), _ptr(idx),
+        ctypes.byref(nidx), _ptr(best), _ptr(mark),
+    )  # fmt: skip
+    return first[: nrows.value], last[: nrows.value], idx[: nidx.value]
+
+
+def fm_cross_step(
+    phase: int,
+    idx: NDArray[np.int64],
+    brackets: tuple[NDArray, ...],
+    model: tuple[NDArray, ...],
+    steps: tuple[_F, _F, _F, _F],
+    rtol: float,
+) -> NDArray[np.int64]:
+    """Half ``phase`` (0: evaluate and narrow; 1: move and compact) of one Newton iteration of
+    ``batch_metrics._refine_crossings`` on the brackets ``idx``, in place.
+
+    ``brackets`` is ``(s, x, lo, hi, flo, l2)``, ``model`` ``(mu, c, d2)`` (C-contiguous),
+    ``steps`` ``(xi, F, F', xn)``; returns the brackets still active (phase 1) or ``idx``.
+    """
+    lib = _library()
+    assert lib is not None
+    ints, cplx = (idx, brackets[0]), model[:2]
+    floats = (*brackets[1:], model[2], *steps)
+    if not (
+        all(v.flags.c_contiguous for v in (*ints, *cplx, *floats))
+        and all(v.dtype == np.int64 for v in ints)
+        and all(v.dtype == np.complex128 for v in cplx)
+        and all(v.dtype == np.float64 for v in floats)
+    ):
+        raise ValueError("fm_cross_step: C-contiguous int64 rows, complex mu and c, else float64")
+    count = ctypes.c_longlong(0)
+    lib.sw_fm_cross_step(
+        phase, idx.size, model[0].shape[1], rtol, *map(_ptr, (idx, *brackets, *model, *steps)),
+        ctypes.byref(count),
+    )  # fmt: skip
+    return idx[: count.value]

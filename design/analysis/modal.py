@@ -217,8 +217,10 @@ def _even_sums(a: _F, b: _F, mur: _F, mui: _F, absc: _F, count: int) -> list[_F]
 # --- gain crossovers from the closed loop ----------------------------------------------------
 
 _XLOCAL = np.array([-4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0])
+_FAR = np.array([1e-4, 1e-2, 0.3, 3.0, 30.0, 1e3])  # far points: × w_lo (3), × w_hi (3)
 _XCOARSE = 16
 _NEWTON_RTOL = 1e-13
+_NEWTON_STEPS = 60
 _ROUNDS = 48
 _SLACK = 64.0 * np.finfo(float).eps  # rounding slack of the certificates
 
@@ -297,6 +299,9 @@ def pair_terms(lam: _C) -> tuple[_I, _B, _B]:
     in the first ``local.shape[1]`` columns —, then the other kept ones, then padding
     (``valid`` False).
     """
+    compiled = kernels.pair_terms(lam)
+    if compiled is not None:  # the same indices from one C pass
+        return compiled[0], compiled[1], compiled[2]
     keep = lam.imag >= 0.0
     peaky = (lam.imag > 0.0) & (lam.imag**2 > lam.real**2)
     order = np.argsort(np.where(peaky, 0, np.where(keep, 1, 2)), axis=1, kind="stable")
@@ -315,10 +320,14 @@ def phase_margins_from_t(lam: _C, r: _C, dd: _F) -> tuple[_F, _B]:
     are flagged in the boolean ``failed`` array for the caller's exact fallback.
     """
     K = lam.shape[0]
-    sel, valid, local = pair_terms(lam)
+    compiled = kernels.pair_terms(lam, lam, r)
+    if compiled is not None:  # the indices and the poles and residues taken there, in C
+        _, valid, local, (lk, rk) = compiled
+    else:
+        sel, valid, local = pair_terms(lam)
+        lk = np.take_along_axis(lam, sel, axis=1)
+        rk = np.take_along_axis(r, sel, axis=1)
     m_loc = local.shape[1]
-    lk = np.take_along_axis(lam, sel, axis=1)
-    rk = np.take_along_axis(r, sel, axis=1)
     weight = np.where(lk.imag > 0.0, 2.0, 1.0)
     c = np.where(valid, -weight * lk * rk, 0.0)  # Re T(jω) = dd + Σ Re c_k/(ω² − μ_k)
     mu = np.where(valid, -(lk * lk), -1.0 + 0.0j)
@@ -329,10 +338,19 @@ def phase_margins_from_t(lam: _C, r: _C, dd: _F) -> tuple[_F, _B]:
     wn = np.where(valid, np.abs(lk), np.nan)
     w_lo, w_hi = 0.1 * np.nanmin(wn, axis=1), 3.0 * np.nanmax(wn, axis=1)
     coarse = w_lo[:, None] * (w_hi / w_lo)[:, None] ** np.linspace(0.0, 1.0, _XCOARSE)[None, :]
-    far = np.concatenate(
-        [w_lo[:, None] * np.array([1e-4, 1e-2, 0.3]), w_hi[:, None] * np.array([3.0, 30.0, 1e3])],
-        axis=1,
+    compiled = kernels.pm_crossings(
+        (mu, c, absc, e, local),
+        (coarse, w_lo, w_hi, _FAR, _XLOCAL),
+        (lam, r, dd),
+        _SLACK,
+        _ROUNDS,
+        _NEWTON_RTOL,
+        _NEWTON_STEPS,
     )
+    if compiled is not None:  # the grid, certificates, bisection, Newton and T(jω) in one call
+        fs, t, failed = compiled
+        return _smallest_margins(K, fs, t), failed
+    far = np.concatenate([w_lo[:, None] * _FAR[:3], w_hi[:, None] * _FAR[3:]], axis=1)
     mur, mui = mu.real[:, :m_loc, None], np.abs(mu.imag)[:, :m_loc, None]
     xloc = mur + _XLOCAL[None, None, :] * mui
     xloc = np.where(local[:, :, None] & (xloc > 0.0), xloc, 0.0).reshape(K, -1)
@@ -379,8 +397,8 @@ def phase_margins_from_t(lam: _C, r: _C, dd: _F) -> tuple[_F, _B]:
         s, a, b, ha, hb, da, db = (v[todo] for v in (s, a, b, ha, hb, da, db))
     failed[np.unique(s)] = True
 
-    pm = np.full(K, np.inf)
     fs, lo, hi, hlo, hhi = (np.concatenate(v) for v in zip(*found, strict=True))
+    t = np.empty(0, dtype=complex)
     if fs.size:
         root = _newton(fs, lo, hi, hlo, hhi, mu, c, e)
         w = np.sqrt(root)
@@ -388,16 +406,26 @@ def phase_margins_from_t(lam: _C, r: _C, dd: _F) -> tuple[_F, _B]:
             t = kernels.g_neg(-(1j * w[:, None]), lam[fs], r[fs], dd[fs])[:, 0]
         else:
             t = dd[fs] + np.sum(r[fs] / (1j * w[:, None] - lam[fs]), axis=1)
-        loop = -t / (1.0 + t)
-        value = np.mod(np.degrees(np.angle(loop)), 360.0) - 180.0
+    return _smallest_margins(K, fs, t), failed
+
+
+def _smallest_margins(K: int, fs: _I, t: _C) -> _F:
+    """Per row the phase margin (deg) of smallest |PM| over its crossovers' T (inf without)."""
+    loop = -t / (1.0 + t)
+    value = np.mod(np.degrees(np.angle(loop)), 360.0) - 180.0
+    compiled = kernels.smallest_abs(K, fs, value)
+    if compiled is not None:  # the same choice without the sort
+        return compiled
+    pm = np.full(K, np.inf)
+    if fs.size:
         order = np.lexsort((np.abs(value), fs))
         first = np.r_[True, fs[order][1:] != fs[order][:-1]]
         pm[fs[order][first]] = value[order][first]
-    return pm, failed
+    return pm
 
 
 def _newton(
-    s: _I, lo: _F, hi: _F, hlo: _F, hhi: _F, mu: _C, c: _C, e: _F, iterations: int = 60
+    s: _I, lo: _F, hi: _F, hlo: _F, hhi: _F, mu: _C, c: _C, e: _F, iterations: int = _NEWTON_STEPS
 ) -> _F:
     """The root of h in each certified bracket [lo, hi] (h monotone there): Newton steps from
     the secant point, bisection when a step leaves the bracket; relative step 1e-13 in x.

@@ -231,19 +231,26 @@ def _closed_loops(n: int = 400):
     return ev, ev.matrices(values)
 
 
-def test_bisection_rounds_in_c_give_the_numpy_rounds_brackets(monkeypatch) -> None:
-    """The rounds in one C call (kernels.bisect_h/bisect_fm) against the numpy rounds, on the
-    same certificate kernels: phase margins, failures and channel metrics bit for bit."""
-    ev, m = _closed_loops()
+def _loop_transfers(m: dict[str, np.ndarray]):
+    """The stable, modal rows' loop transfers T (poles, residues, feedthrough) of matrices m."""
     stack = modal.ModalStack(m["A"])
     ok = np.flatnonzero(stack.stable & stack.modal_ok)
     g = 1.0 / (1.0 - m["d_cmd"][ok])
     r_t = stack.residues(m["b_brk"], m["c_cmd"][:, None, :], ok)[:, 0, :] * (g**2)[:, None]
+    return stack, ok, (stack.lam[ok], r_t, m["d_cmd"][ok] * g)
+
+
+def test_bisection_rounds_in_c_give_the_numpy_rounds_brackets(monkeypatch) -> None:
+    """The rounds in one C call (kernels.bisect_h/bisect_fm) against the numpy rounds, on the
+    same certificate kernels: phase margins, failures and channel metrics bit for bit."""
+    ev, m = _closed_loops()
+    stack, ok, loop = _loop_transfers(m)
     row = ev.rows["x_R"]
     r_ch = stack.residues(m["b"], m["C"][:, row, :], ok)
+    monkeypatch.setattr(kernels, "pm_crossings", lambda *args: None)  # the unfused path
 
     def run():
-        pm = modal.phase_margins_from_t(stack.lam[ok], r_t, m["d_cmd"][ok] * g)
+        pm = modal.phase_margins_from_t(*loop)
         fm = batch_metrics.certified_fast_path(
             stack.lam[ok], r_ch, m["d"][ok, row], batch_metrics.LEVEL_SQ_3DB
         )
@@ -283,3 +290,181 @@ def test_growing_capacity_retries_only_on_overflow() -> None:
 
     assert kernels._growing(attempt, 10) == 160 and seen == [10, 40, 160]
     assert kernels._growing(lambda cap: (4, cap), 10) is None  # out of memory: numpy path
+
+
+def _random_loops(seed: int, K: int = 300, n: int = 11):
+    """Random stable T: 1-5 lightly or heavily damped pairs, real poles (rows of different term
+    counts: padding); some rows without a crossover, some with one in the grid's tail."""
+    rng = np.random.default_rng(seed)
+    lam = np.empty((K, n), dtype=complex)
+    r = np.empty((K, n), dtype=complex)
+    for i in range(K):
+        pairs = rng.integers(1, 6)
+        wn = 10.0 ** rng.uniform(-1, 4, size=pairs)
+        zeta = 10.0 ** rng.uniform(-3, 0.3, size=pairs)
+        p = wn * (-zeta + 1j * np.sqrt(np.abs(1.0 - zeta**2)))
+        q = rng.normal(size=pairs) + 1j * rng.normal(size=pairs)
+        real = -(10.0 ** rng.uniform(-1, 4, size=n - 2 * pairs))
+        lam[i] = np.concatenate([np.ravel([p, p.conj()], "F"), real])
+        r[i] = np.concatenate([np.ravel([q, q.conj()], "F"), rng.normal(size=n - 2 * pairs)])
+        r[i] *= np.abs(lam[i]) * 10.0 ** rng.uniform(-1, 1)
+    dd = rng.normal(size=K)
+    dd[:20] = 50.0 + np.abs(r[:20]).sum(axis=1)  # |e| above every term: no crossover
+    sel, valid, _ = modal.pair_terms(lam)
+    lk, rk = np.take_along_axis(lam, sel, axis=1), np.take_along_axis(r, sel, axis=1)
+    c_sum = np.where(valid, -(np.where(lk.imag > 0, 2.0, 1.0) * lk * rk).real, 0.0).sum(axis=1)
+    dd[20:40] = -0.5 - 1e-9 * np.sign(c_sum[20:40])  # Re T + 1/2 → 0 against Σc/ω²: far out
+    return lam, r, dd
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fused_phase_margins_are_bit_identical(seed: int, monkeypatch) -> None:
+    """kernels.pm_crossings (grid, certificates, rounds, Newton, T in one call) against the
+    unfused kernels and numpy: real 3-mass loops, random ones (no crossover, tail, padding) and
+    real poles only, with the output capacity too small at first too (the retries)."""
+    ev, values = _sweep_case(seed + 30, 300)
+    lam, r, dd = _random_loops(seed)
+    real = (-np.abs(lam.real) - 1.0 + 0j, r.real + 0j, dd)  # real poles only: no local terms
+    cases = [_loop_transfers(ev.matrices(values))[2], (lam, r, dd), real]
+    fused = [modal.phase_margins_from_t(*case) for case in cases]
+    growing = kernels._growing
+    monkeypatch.setattr(kernels, "_growing", lambda attempt, cap: growing(attempt, 1))
+    assert _equal(fused, [modal.phase_margins_from_t(*case) for case in cases])
+    monkeypatch.setattr(kernels, "pm_crossings", lambda *args: None)
+    unfused = [modal.phase_margins_from_t(*case) for case in cases]
+    with kernels.enabled(False, modal=True):
+        ref = [modal.phase_margins_from_t(*case) for case in cases]
+    for pm, pm_unfused, pm_ref in zip(fused, unfused, ref, strict=True):
+        assert _equal(pm, pm_unfused) and _equal(pm, pm_ref)
+    loops, rand = fused[0][0], fused[1][0]
+    assert np.isfinite(loops).sum() > 250 and np.isfinite(fused[2][0]).sum() > 100
+    assert np.isinf(rand[:20]).all() and np.isfinite(rand).sum() > 150
+    assert np.isfinite(rand[20:40]).sum() > 15
+
+
+def test_pair_terms_kernel_gives_the_numpy_indices() -> None:
+    """Real poles, Im λ = −0.0, nan and pairs in any order; the gathers as np.take_along_axis."""
+    rng = np.random.default_rng(5)
+    lam = rng.normal(size=(200, 9)) + 1j * rng.normal(size=(200, 9))
+    lam[::3, :4] = lam[::3, :4].real
+    lam[1::7, 2] = complex(1.0, -0.0)
+    lam[2::11, 5] = np.nan
+    r = rng.normal(size=lam.shape) + 1j * rng.normal(size=lam.shape)
+    sel, valid, local, gathered = kernels.pair_terms(lam, lam, r)
+    with kernels.enabled(False):
+        ref = modal.pair_terms(lam)
+    assert _equal((sel, valid, local), ref)
+    assert _equal(gathered, [np.take_along_axis(v, ref[0], axis=1) for v in (lam, r)])
+    assert 0 < local.sum() < valid.sum() < valid.size
+
+
+def test_smallest_abs_is_the_first_of_the_lexsort() -> None:
+    """Ties of |value| (±x, repeats), nan, rows without any: the numpy sort's choice."""
+    rng = np.random.default_rng(6)
+    K, n = 300, 900
+    rows = rng.integers(0, K - 20, size=n)
+    value = rng.choice([-3.0, 3.0, -1.5, 1.5, 0.0, -0.0, np.nan, 7.0], size=n)
+    value[::5] = rng.normal(size=value[::5].size)
+    value[rows == 7] = np.nan
+    got = kernels.smallest_abs(K, rows, value)
+    order = np.lexsort((np.abs(value), rows))
+    first = np.r_[True, rows[order][1:] != rows[order][:-1]]
+    ref = np.full(K, np.inf)
+    ref[rows[order][first]] = value[order][first]
+    assert np.array_equal(got, ref, equal_nan=True) and np.isnan(got[7])
+    assert np.isinf(got[-20:]).all()
+    assert np.array_equal(np.signbit(got), np.signbit(ref))
+
+
+def _random_channels(seed: int, K: int = 400, n: int = 7):
+    """Stable real systems in modal form: 0-3 conjugate pairs (ζ 0.01-0.95) and real poles
+    (so that rows keep different numbers of terms: padding), with tail-crossing, crossing-free
+    and zero-DC-gain feedthroughs among random ones."""
+    rng = np.random.default_rng(seed)
+    lam = np.empty((K, n), dtype=complex)
+    r = np.empty((K, n), dtype=complex)
+    for i in range(K):
+        pairs = int(rng.integers(0, 4))
+        wn = 10.0 ** rng.uniform(-1, 3, size=n)
+        zeta = rng.uniform(0.01, 0.95, size=pairs)
+        p = -zeta * wn[:pairs] + 1j * wn[:pairs] * np.sqrt(1.0 - zeta**2)
+        res = (rng.normal(size=pairs) + 1j * rng.normal(size=pairs)) * wn[:pairs]
+        lam[i, : 2 * pairs : 2], lam[i, 1 : 2 * pairs : 2] = p, p.conj()
+        r[i, : 2 * pairs : 2], r[i, 1 : 2 * pairs : 2] = res, res.conj()
+        lam[i, 2 * pairs :] = -wn[pairs : n - pairs]
+        r[i, 2 * pairs :] = rng.normal(size=n - 2 * pairs) * wn[pairs : n - pairs]
+    D = rng.normal(size=K) * rng.choice([0.0, 0.01, 1.0], size=K)
+    S = np.sum(r / lam, axis=1).real
+    g = np.sqrt(batch_metrics.LEVEL_SQ_3DB)
+    tail = rng.random(K) < 0.15  # D² just below the bandwidth line: the last crossing far out
+    D[tail] = (-g * S / (1.0 - g) * (1.0 - 1e-9 * rng.random(K)))[tail]
+    flat = rng.random(K) < 0.1  # |D| far above the dynamics: no crossing at all
+    D[flat] = 1e3 * (np.abs(S) + 1.0)[flat]
+    zero = rng.random(K) < 0.05  # G(0) = 0
+    D[zero] = S[zero]
+    return lam, r, D
+
+
+def _fast_paths(lam, r, D, monkeypatch) -> list[tuple[dict, np.ndarray]]:
+    """certified_fast_path fused (counted), with the grid in numpy glue, and all in numpy."""
+    calls = []
+    fm_grid = kernels.fm_grid
+
+    def counted(*args):
+        calls.append(fm_grid(*args))
+        return calls[-1]
+
+    level = batch_metrics.LEVEL_SQ_3DB
+    monkeypatch.setattr(kernels, "fm_grid", counted)
+    out = [batch_metrics.certified_fast_path(lam, r, D, level)]
+    assert len(calls) == 1 and calls[0] is not None  # the fused path ran
+    monkeypatch.setattr(kernels, "fm_grid", lambda *args: None)
+    out.append(batch_metrics.certified_fast_path(lam, r, D, level))
+    monkeypatch.setattr(kernels, "fm_grid", fm_grid)
+    with kernels.enabled(False, modal=True):
+        out.append(batch_metrics.certified_fast_path(lam, r, D, level))
+    for res, failed in out[1:]:
+        assert np.array_equal(failed, out[0][1])
+        for key in res:
+            assert np.array_equal(out[0][0][key], res[key], equal_nan=True), key
+    return out
+
+
+def test_fused_channel_metrics_are_bit_identical(monkeypatch) -> None:
+    """kernels.pair_terms/fm_grid/fm_peaks/fm_first_last/fm_cross_step (the terms, the grid, its
+    certificates, both Newton refinements in C) against the numpy glue and the numpy path: real
+    closed loops of the sweep engine and random systems with padding, no crossing, zero DC gain
+    and tail crossings."""
+    ev, values = _sweep_case(5, 300)
+    m = ev.matrices(values)
+    stack = modal.ModalStack(m["A"])
+    ok = np.flatnonzero(stack.stable & stack.modal_ok)
+    for row in (ev.rows["x_p"], ev.rows["x_R"]):
+        r = stack.residues(m["b"], m["C"][:, row, :], ok)
+        (res, _), *_ = _fast_paths(stack.lam[ok], r, m["d"][ok, row], monkeypatch)
+        assert np.isfinite(res["bandwidth_hz"]).sum() > 200 and res["has_peak"].sum() > 100
+    lam, r, D = _random_channels(11)
+    (res, failed), *_ = _fast_paths(lam, r, D, monkeypatch)
+    sel, valid, local = modal.pair_terms(lam)
+    assert not valid.all()  # padded terms
+    ref = (np.take_along_axis(lam, sel, axis=1), np.take_along_axis(r, sel, axis=1), valid, local)
+    *_, (lam_k, r_k) = kernels.pair_terms(lam, lam, r)
+    assert _equal((lam_k, r_k, *kernels.pair_terms(lam)[1:3]), ref)
+    assert np.isinf(res["bandwidth_hz"]).sum() > 10  # no crossing
+    assert np.isnan(res["bandwidth_hz"]).sum() > 5  # zero DC gain
+    w_last = 3e3 * np.abs(lam).max(axis=1)  # the grid's last point, in rad/s
+    assert (2.0 * np.pi * res["upper_bandwidth_hz"] > w_last).sum() > 10  # crossings in the tail
+    assert res["has_peak"].sum() > 50 and not failed.all()
+    growing = kernels._growing
+    monkeypatch.setattr(kernels, "_growing", lambda attempt, cap: growing(attempt, 1))
+    (grown, _), *_ = _fast_paths(lam, r, D, monkeypatch)  # outputs too small: retried
+    assert _equal(grown.values(), res.values())
+    monkeypatch.setattr(kernels, "_growing", growing)
+    rng = np.random.default_rng(4)  # real poles only (no local modes), and no crossing at all
+    lam = -(10.0 ** rng.uniform(-1, 3, size=(50, 5))) + 0j
+    (res, _), *_ = _fast_paths(
+        lam, rng.normal(size=(50, 5)) * lam, rng.normal(size=50), monkeypatch
+    )
+    assert modal.pair_terms(lam)[2].shape[1] == 0 and res["has_peak"].any()
+    (res, _), *_ = _fast_paths(lam, np.zeros_like(lam), np.ones(50), monkeypatch)
+    assert np.isinf(res["bandwidth_hz"]).all() and not res["has_peak"].any()
