@@ -204,14 +204,21 @@ def ratios(sweep, n: int, n_threads: int, n_control: int, repeat: int) -> None:
         m = fast.matrices(values[:n_control])
         row = fast.rows["x_R"]
         b, c, d = m["b"], -m["C"][:, row, :], -m["d"][:, row]  # positive DC gain for control
+        omega = np.logspace(-1, 4, 400)
+        pairs, loop_cpu = [], []
         with warnings.catch_warnings(), threadpool_limits(1):
             warnings.simplefilter("ignore")
-            _, cpu = _clock(lambda: python_control_loop(m["A"], b, c, d, np.logspace(-1, 4, 400)))
-        summary["control"] = cpu / n_control / per_sample
+            for _ in range(max(1, min(repeat, 3))):  # each loop beside an engine run: drift-free
+                _, eng_cpu = _clock(lambda: engine(values))
+                _, cpu = _clock(lambda: python_control_loop(m["A"], b, c, d, omega))
+                loop_cpu.append(cpu / n_control)
+                pairs.append(loop_cpu[-1] / (eng_cpu / n))
+        summary["control"] = float(np.median(pairs))
         print(
-            f"  python-control loop, {n_control} of the same systems: "
-            f"{cpu / n_control * 1e6:.0f} µs/sample; loop/engine "
-            f"{summary['control']:.0f}x (CPU, one BLAS thread, engine as above)"
+            f"  python-control loop, {n_control} of the same systems, {len(pairs)} times, each "
+            f"beside an engine run: {np.median(loop_cpu) * 1e6:.0f} µs/sample; loop/engine "
+            f"median {summary['control']:.0f}x (pairs {', '.join(f'{x:.0f}' for x in pairs)}; "
+            f"CPU, one BLAS thread; the engine best of above: {per_sample * 1e6:.1f} µs/sample)"
         )
     parts = [f"engine/eig 1 thread {summary['one']:.2f} (target <= 1.5)"]
     if "two" in summary:
