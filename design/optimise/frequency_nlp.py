@@ -79,11 +79,8 @@ class MatrixFunction:
         sizes = np.cumsum([0, *(part.numel() for part in parts)])
         self._slices = [slice(a, b) for a, b in itertools.pairwise(sizes)]
         flat = ca.Function("fca_matrices_rows", [zp], [ca.vertcat(*parts)])
-        check = np.r_[
-            model.parameter_vector(thesis(), ControllerParameters.default().vector())[self.index],
-            model.parameter_vector(thesis(), ControllerParameters.default().vector()),
-        ]
-        self.rows = batch_function(flat, check=check)
+        p_thesis = model.parameter_vector(thesis(), ControllerParameters.default().vector())
+        self.rows = batch_function(flat, check=np.r_[p_thesis[self.index], p_thesis])
         self.outputs = [s.name for s in model.outputs]
         self.inputs = [s.name for s in model.inputs]
         self.broken_outputs = [s.name for s in broken.outputs]

@@ -77,19 +77,22 @@ def test_g_neg_matches_numpy_complex_division_and_sum() -> None:
         assert np.array_equal(kernels.g_neg(lk, lam, r, D), ref)
 
 
+PI_LOOP = Design(
+    "3mass",
+    thesis(),
+    ControllerStructure(sca="PI", feedback_actuator="servo"),
+    ControllerParameters.default(sca_kp=1.0, sca_ki=10.0),
+)
+"""The real 3-mass PI loop of the engine cases, swept in :data:`PI_VARIABLES`."""
+PI_VARIABLES = ("layshaft_ratio", "sca_kp", "blade_mass", "blade_stiffness")
+
+
 def _sweep_case(seed: int, n: int) -> tuple[SweepEvaluator, np.ndarray]:
     """The fast engine on real 3-mass PI loops and ``n`` random samples of four parameters."""
-    design = Design(
-        "3mass",
-        thesis(),
-        ControllerStructure(sca="PI", feedback_actuator="servo"),
-        ControllerParameters.default(sca_kp=1.0, sca_ki=10.0),
-    )
-    variables = ("layshaft_ratio", "sca_kp", "blade_mass", "blade_stiffness")
     values = np.random.default_rng(seed).uniform(
         [0.08, 0.3, 6.0, 2e5], [0.3, 2.5, 14.0, 8e5], size=(n, 4)
     )
-    return SweepEvaluator(design, variables, channels=("x_p", "x_R"), phase=("x_R",)), values
+    return SweepEvaluator(PI_LOOP, PI_VARIABLES, channels=("x_p", "x_R"), phase=("x_R",)), values
 
 
 def test_sweep_engine_and_batch_metrics_unchanged_bit_for_bit() -> None:
@@ -217,17 +220,10 @@ def test_single_interval_certificates_are_bit_identical(seed: int) -> None:
 
 
 def _closed_loops(n: int = 400):
-    design = Design(
-        "3mass",
-        thesis(),
-        ControllerStructure(sca="PI", feedback_actuator="servo"),
-        ControllerParameters.default(sca_kp=1.0, sca_ki=10.0),
-    )
-    variables = ("layshaft_ratio", "sca_kp", "blade_mass", "blade_stiffness")
     values = np.random.default_rng(21).uniform(
         [0.05, 0.2, 5.0, 1e5], [0.35, 3.0, 16.0, 9e5], size=(n, 4)
     )
-    ev = SweepEvaluator(design, variables, channels=("x_R",))
+    ev = SweepEvaluator(PI_LOOP, PI_VARIABLES, channels=("x_R",))
     return ev, ev.matrices(values)
 
 
