@@ -9,6 +9,7 @@ hidden import cannot slip past.
 
 import ast
 import importlib
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -52,6 +53,9 @@ def test_wheel_installs_everything_under_swashlab(tmp_path):
     for init in (ROOT / "design").rglob("__init__.py"):  # every package, listed in pyproject
         assert f"swashlab/{init.relative_to(ROOT).as_posix()}" in names, init
     assert "swashlab/design/robustness/sweep/run.py" in names
+    if shutil.which("c++"):  # the optional extension, built where a C++ compiler is
+        solver = "swashlab/design/analysis/_eigen_solver"
+        assert any(n.startswith(solver) and n.endswith(".so") for n in names), names
     entry = next(n for n in names if n.endswith("entry_points.txt"))
     assert "swashlab = swashlab.design.cli:main" in zipfile.ZipFile(wheel).read(entry).decode()
 

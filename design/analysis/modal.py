@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from swashlab.design.analysis import kernels, stability
+from swashlab.design.analysis import eigen, kernels, stability
 from swashlab.design.analysis.arrays import BoolArray as _B
 from swashlab.design.analysis.arrays import ComplexArray as _C
 from swashlab.design.analysis.arrays import FloatArray as _F
@@ -79,7 +79,7 @@ class ModalStack:
 
     def __init__(self, a: _F) -> None:
         self.a = a
-        self.lam, self.v = np.linalg.eig(a)
+        self.lam, self.v = eigen.eig(a) or np.linalg.eig(a)
         n = a.shape[-1]
         if np.isrealobj(a) and 0 < n <= 64 and kernels.modal_available():
             # V⁻¹ through the real form of the eigenvectors (one C pass, with ‖V‖_F‖V⁻¹‖_F)

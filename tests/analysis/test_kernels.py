@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swashlab.design.analysis import batch_metrics, kernels, modal
+from swashlab.design.analysis import batch_metrics, eigen, kernels, modal
 from swashlab.design.analysis.batch import BatchEvaluator
 from swashlab.design.analysis.evaluation import Design
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
@@ -173,12 +173,14 @@ def test_modal_inverse_and_residues_agree_with_numpy_to_rounding() -> None:
 
 
 def test_sweep_engine_with_every_kernel_off_agrees_to_1e_12() -> None:
-    """With numpy's inverse too (no compiler), the engine's numbers move by rounding only."""
+    """With numpy's inverse too (no compiler), the engine's numbers move by rounding only
+    (both with numpy's eig: tests/analysis/test_eigen.py compares the decompositions)."""
     ev, values = _sweep_case(12, 200)
-    new = ev.evaluate(values)
-    with kernels.enabled(False):
-        assert not kernels.modal_available()
-        ref = ev.evaluate(values)
+    with eigen.enabled(False):
+        new = ev.evaluate(values)
+        with kernels.enabled(False):
+            assert not kernels.modal_available()
+            ref = ev.evaluate(values)
     for key in ref:
         if ref[key].dtype == bool:
             np.testing.assert_array_equal(new[key], ref[key], err_msg=key)

@@ -22,15 +22,16 @@ _THREAD_VARIABLES = (
     "BLIS_NUM_THREADS",
 )
 
-# Wraps numpy's eigvals and scipy's expm (both used by evaluate and step_metrics) to record the
-# BLAS thread counts threadpoolctl reports at the moment they run.
+# Wraps numpy's eigvals and eig, swashlab's Eigen decomposition (the batched paths' eig) and
+# scipy's expm (used by evaluate and step_metrics) to record the BLAS thread counts
+# threadpoolctl reports at the moment they run.
 _PROBE = """
 import json, sys, threading
 import numpy as np
 import scipy.linalg
 from threadpoolctl import threadpool_info
 
-from swashlab.design.analysis import metrics
+from swashlab.design.analysis import eigen, metrics
 from swashlab.design.analysis.evaluation import Design, evaluate
 from swashlab.design.loop.controller import ControllerParameters, ControllerStructure
 from swashlab.models import thesis
@@ -54,6 +55,7 @@ def recording(fn):
 
 np.linalg.eigvals = recording(np.linalg.eigvals)
 np.linalg.eig = recording(np.linalg.eig)
+eigen.eig = recording(eigen.eig)
 scipy.linalg.expm = recording(scipy.linalg.expm)
 
 design = Design(

@@ -253,7 +253,16 @@ def test_the_exchange_shows_each_round_and_its_worst_sample(robust_run):
         assert f"{entry['status']}, {entry['iterations']} iterations" in done
         assert f"worst {entry['checked_worst_bandwidth_hz']:.4g} Hz at sample " in done
         assert ("violated: none" in done) == (entry["violated_samples"] == 0)
-    assert any(t.startswith("robust exchange, round 1 of at most 8, iteration ") for t in texts)
+    # iteration lines come at most once a second: a round that takes longer must show some,
+    # and so must the exchange as a whole
+    shown = {
+        r
+        for r in range(1, len(rounds) + 1)
+        if any(t.startswith(f"robust exchange, round {r} of at most 8, iteration ") for t in texts)
+    }
+    assert all(r in shown for r, e in enumerate(rounds, start=1) if e["seconds"] > 2.0), texts
+    if sum(e["seconds"] for e in rounds) > 2.0:
+        assert shown, texts
 
 
 def test_no_gap_between_progress_lines_is_longer_than_a_few_cpu_seconds(robust_run):
