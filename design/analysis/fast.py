@@ -329,14 +329,16 @@ class SweepEvaluator(Evaluator):
         A, b = m["A"], m["b"]
         modal = ModalStack(A)
         stable = modal.stable
-        residues = modal.residues(b, m["C"])  # every output row at once
+        used = list(dict.fromkeys((*channels, *phases, *usage)))  # the output rows needed, at once
+        residue = {}
+        if used:
+            picked = modal.residues(b, m["C"][:, [self.rows[o] for o in used], :])
+            residue = {o: picked[:, i, :] for i, o in enumerate(used)}
         out: dict[str, np.ndarray] = {"stable": stable, "max_real_pole": modal.max_real_pole}
         lap("eig")
         for ch in channels:
             row = self.rows[ch]
-            fm, robust = channel_metrics(
-                modal, b, m["C"][:, row, :], m["d"][:, row], r=residues[:, row, :]
-            )
+            fm, robust = channel_metrics(modal, b, m["C"][:, row, :], m["d"][:, row], r=residue[ch])
             for key in REGISTRY.channel_keys:
                 out[f"{ch}.{key}"] = fm[key]
             self._fell_back("robust_channel", robust.size)
@@ -344,7 +346,7 @@ class SweepEvaluator(Evaluator):
             row = self.rows[o]
             c, d = m["C"][:, row, :], m["d"][:, row]
             dc = out[f"{o}.dc_gain"] if f"{o}.dc_gain" in out else dc_gain(A, b, c, d)
-            phase = phase_from_dc(modal, residues[:, row, :], b, c, d, dc, phase_hz)
+            phase = phase_from_dc(modal, residue[o], b, c, d, dc, phase_hz)
             out[f"{o}.phase_deg"] = np.where(stable, phase, np.nan)
         lap("channels")
         if margins:
@@ -363,7 +365,7 @@ class SweepEvaluator(Evaluator):
             w = 2 * np.pi * np.where(ok, f_b, 1.0)
             for signal, key in usage.items():
                 row = self.rows[signal]
-                g = modal.response(residues[:, row, :], b, m["C"][:, row, :], m["d"][:, row], w)
+                g = modal.response(residue[signal], b, m["C"][:, row, :], m["d"][:, row], w)
                 g = np.abs(g) * amplitude
                 if signal == "Q_L":
                     g = g * M3_PER_S_TO_L_PER_MIN
