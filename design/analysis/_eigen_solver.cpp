@@ -51,16 +51,21 @@ static void balance(Square& A, double* scale) {
 }
 
 /* Eigenvalues lam (N, n) and unit-norm eigenvectors v (N, n, n; column k for lam_k), complex
-   interleaved, of each real a[s] (C order), in numpy's form: a conjugate pair's columns p ± jq,
-   the member with Im lam > 0 first. Returns 0, 1 when a QR iteration did not converge, -1 for
-   n outside 1..64. */
-extern "C" int swashlab_eig(ll N, ll n, const double* a, double* lam, double* v) {
+   interleaved, of each real matrix a[s] (row-major, rows n apart, matrices `stride` doubles
+   apart), in numpy's form: a conjugate pair's columns p ± jq, the member with Im lam > 0 first.
+   Returns 0, 1 when a QR iteration did not converge, 2 for a non-finite entry, -1 for n outside
+   1..64. */
+extern "C" int swashlab_eig(ll N, ll n, const double* a, ll stride, double* lam, double* v) {
   if (n < 1 || n > 64) return -1;
   Square A(n, n);
   Eigen::EigenSolver<Square> solver(n);
   double scale[64];
   for (ll s = 0; s < N; ++s) {
-    for (ll i = 0; i < n * n; ++i) A.data()[i] = a[s * n * n + i];
+    for (ll i = 0; i < n * n; ++i) {
+      const double x = a[s * stride + i];
+      if (!std::isfinite(x)) return 2;
+      A.data()[i] = x;
+    }
     balance(A, scale);
     solver.compute(A, true);
     if (solver.info() != Eigen::Success) return 1;

@@ -49,7 +49,7 @@ def _library() -> ctypes.CDLL | None:
                     try:
                         lib, why = ctypes.CDLL(spec.origin), ""
                         p, ll = ctypes.c_void_p, ctypes.c_longlong
-                        lib.swashlab_eig.argtypes = [ll, ll, p, p, p]
+                        lib.swashlab_eig.argtypes = [ll, ll, p, ll, p, p]
                         lib.swashlab_eig.restype = ctypes.c_int
                     except (OSError, AttributeError) as exc:
                         lib, why = None, f"the extension _eigen_solver does not load ({exc})"
@@ -97,15 +97,18 @@ def eig(a: _F) -> tuple[_C, _C] | tuple[_F, _F] | None:
     a = np.asarray(a)
     if a.ndim != 3 or a.shape[1] != a.shape[2] or not 0 < a.shape[-1] <= MAX_STATES:
         return None
-    if not np.isrealobj(a) or not available() or not np.isfinite(a).all():
+    if not np.isrealobj(a) or not available():
         return None
-    a = np.ascontiguousarray(a, dtype=np.float64)
     N, n, _ = a.shape
+    item = np.dtype(np.float64).itemsize
+    if a.dtype != np.float64 or a.strides[1:] != (n * item, item) or a.strides[0] % item:
+        a = np.ascontiguousarray(a, dtype=np.float64)  # else the rows of a wider array, in place
     lam = np.empty((N, n), dtype=np.complex128)
     v = np.empty((N, n, n), dtype=np.complex128)
     lib = _library()
     assert lib is not None
-    if lib.swashlab_eig(N, n, a.ctypes.data, lam.ctypes.data, v.ctypes.data) != 0:
+    stride = a.strides[0] // item
+    if lib.swashlab_eig(N, n, a.ctypes.data, stride, lam.ctypes.data, v.ctypes.data) != 0:
         return None
     if not lam.imag.any():
         return np.ascontiguousarray(lam.real), np.ascontiguousarray(v.real)
